@@ -1,0 +1,1 @@
+"""Scenario files (TOML) found by name: ``swarmlab run paper_vasarhelyi``."""

@@ -1,0 +1,121 @@
+"""``swarmlab bench``: the paper's scaling study (Fig. 8) as a table.
+
+Both algorithms, point mass, no obstacles, no graphics, ``--duration`` seconds simulated
+(20 s as in the paper). SwarmLab's timing excludes its offline metrics; ours includes the
+metrics, sampled at 1 Hz, and no trajectory recording. The real-time factor is wall time /
+simulated time (lower is faster), SwarmLab's convention. Compilation of the kernels happens in
+a warm-up run before timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any
+
+from sim.algorithms import known_algorithms
+from sim.config import ConfigError, load_config
+from sim.dynamics import known_dynamics
+from sim.simulation import Simulation
+
+DEFAULT_AGENTS = (2, 4, 8, 16, 32, 64, 128, 256, 512, 1024)
+BUILT_IN_ALGORITHMS = ("vasarhelyi", "olfati_saber")
+
+
+def add_bench_parser(sub: Any) -> None:
+    """Register the ``bench`` sub-command."""
+    bench = sub.add_parser("bench", help="time the engine against swarm size (paper Fig. 8)")
+    bench.add_argument(
+        "--agents",
+        default=",".join(map(str, DEFAULT_AGENTS)),
+        help="comma-separated swarm sizes (default: 2..1024, powers of two)",
+    )
+    bench.add_argument(
+        "--algorithm", default="all", help="vasarhelyi | olfati_saber | all (default all)"
+    )
+    bench.add_argument("--dynamics", default="point_mass", help="a dynamics name or all")
+    bench.add_argument("--duration", type=float, default=20.0, help="simulated seconds (20)")
+    bench.add_argument("--json", action="store_true", help="print the rows as JSON")
+    bench.set_defaults(func=run_bench_command)
+
+
+def _choices(value: str, known: list[str], field: str, all_means: tuple[str, ...]) -> list[str]:
+    names = list(all_means) if value == "all" else [v.strip() for v in value.split(",")]
+    for name in names:
+        if name not in known:
+            raise ConfigError(f"--{field}: unknown {name!r}; known: {', '.join(known)}, all")
+    return names
+
+
+def _agents(value: str) -> list[int]:
+    try:
+        agents = [int(v) for v in value.split(",") if v.strip()]
+    except ValueError:
+        raise ConfigError(f"--agents: expected comma-separated integers, got {value!r}") from None
+    if not agents or min(agents) < 1:
+        raise ConfigError("--agents: give at least one size >= 1")
+    return agents
+
+
+def bench_config_overrides(algorithm: str, dynamics: str, agents: int, duration: float) -> dict:
+    """The overrides of one benchmark row (no obstacles, metrics at 1 Hz, no trajectory)."""
+    return {
+        "swarm.algorithm": algorithm,
+        "swarm.dynamics": dynamics,
+        "swarm.nb_agents": agents,
+        "sim.end_time": duration,
+        "sim.sample_period": 1.0,
+        "sim.record_trajectory": False,
+        "map.enabled": False,
+    }
+
+
+def bench_row(algorithm: str, dynamics: str, agents: int, duration: float) -> dict[str, Any]:
+    """Time one configuration; returns the JSON row."""
+    config = load_config(None, bench_config_overrides(algorithm, dynamics, agents, duration))
+    Simulation(config).step(2)  # warm-up: kernels compiled or loaded from cache
+    simulation = Simulation(config)
+    start = time.perf_counter()
+    simulation.run()
+    wall = time.perf_counter() - start
+    steps = simulation.state.step
+    sim_seconds = steps * config.sim.dt
+    return {
+        "algorithm": algorithm,
+        "dynamics": dynamics,
+        "agents": agents,
+        "steps": steps,
+        "sim_seconds": sim_seconds,
+        "wall_seconds": wall,
+        "steps_per_second": steps / wall,
+        "rtf": wall / sim_seconds,
+    }
+
+
+def run_bench_command(args: argparse.Namespace) -> int:
+    """Run the table and print it (or JSON)."""
+    algorithms = _choices(args.algorithm, known_algorithms(), "algorithm", BUILT_IN_ALGORITHMS)
+    dynamics = _choices(args.dynamics, known_dynamics(), "dynamics", tuple(known_dynamics()))
+    agents = _agents(args.agents)
+    if not args.duration > 0:
+        raise ConfigError("--duration: must be > 0")
+    rows = []
+    if not args.json:
+        print(
+            f"{'algorithm':<14}{'dynamics':<12}{'agents':>8}{'steps':>8}{'steps/s':>10}{'RTF':>10}"
+        )
+    for algorithm in algorithms:
+        for dyn in dynamics:
+            for n in agents:
+                row = bench_row(algorithm, dyn, n, args.duration)
+                rows.append(row)
+                if not args.json:
+                    print(
+                        f"{algorithm:<14}{dyn:<12}{n:>8}{row['steps']:>8}"
+                        f"{row['steps_per_second']:>10.0f}{row['rtf']:>10.4f}",
+                        flush=True,
+                    )
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    return 0

@@ -1,0 +1,147 @@
+"""The ``swarmlab`` command: run presets, benchmark the engine, list presets."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from sim.config import ConfigError, load_config, preset_names, read_preset
+from sim.record import RunRecord
+from sim.simulation import Simulation, SimulationDiverged
+
+SUMMARY_SERIES = (
+    "order",
+    "safety_agents",
+    "safety_obstacles",
+    "union",
+    "connectivity",
+    "dist_nbr_min",
+    "dist_nn_min",
+    "dist_obs_min",
+    "speed_mean",
+    "accel_max",
+)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``swarmlab`` console script."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as err:
+        print(f"swarmlab: configuration error:\n{err}", file=sys.stderr)
+        return 2
+    except SimulationDiverged as err:
+        print(f"swarmlab: {err}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print("swarmlab: interrupted", file=sys.stderr)
+        return 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="swarmlab", description="SwarmLab drone swarm simulator, in Python."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run a preset or TOML file to its end time")
+    run.add_argument("preset", help="preset name (see 'swarmlab presets') or a .toml path")
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a parameter, e.g. --set swarm.nb_agents=50 (repeatable)",
+    )
+    run.add_argument("--out", type=Path, help="folder for config.json, metrics.csv, trajectory.npz")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    presets = sub.add_parser("presets", help="list the presets, or print one")
+    presets.add_argument("name", nargs="?", help="print this preset's TOML-resolved values")
+    presets.set_defaults(func=_cmd_presets)
+
+    from server.bench import add_bench_parser
+
+    add_bench_parser(sub)
+    return parser
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    config = load_config(args.preset, args.overrides)
+    simulation = Simulation(config)
+    record = _run_with_progress(simulation, quiet=args.quiet)
+    _print_summary(record)
+    if args.out is not None:
+        from server.export import write_run_folder
+
+        for path in write_run_folder(record, args.out):
+            print(f"wrote {path}")
+    return 0
+
+
+def _run_with_progress(simulation: Simulation, *, quiet: bool) -> RunRecord:
+    from tqdm import tqdm
+
+    total = simulation.config.sim.n_steps
+    with tqdm(
+        total=total,
+        unit="step",
+        disable=quiet,
+        file=sys.stderr,
+        dynamic_ncols=True,
+        desc=simulation.config.title or simulation.config.swarm.algorithm,
+    ) as bar:
+
+        def progress(fraction: float, sim_: Simulation) -> None:
+            bar.update(sim_.state.step - bar.n)
+            bar.set_postfix_str(f"t={sim_.state.time:.1f}s", refresh=False)
+
+        return simulation.run(progress=progress)
+
+
+def _print_summary(record: RunRecord) -> None:
+    cfg = record.config
+    print(
+        f"{cfg['swarm']['algorithm']} / {cfg['swarm']['dynamics']}: "
+        f"{cfg['swarm']['nb_agents']} agents, {record.sim_seconds:.1f} s simulated in "
+        f"{record.wall_seconds:.2f} s (real-time factor {record.rtf:.4f}), "
+        f"seed {cfg['sim']['seed']}"
+    )
+    summary = record.summary()
+    print(f"{'series':<22}{'min':>12}{'mean':>12}{'final':>12}")
+    for name in SUMMARY_SERIES:
+        row = summary[name]
+        print(f"{name:<22}" + "".join(f"{_fmt(row[key]):>12}" for key in ("min", "mean", "final")))
+    totals = record.totals
+    print(
+        f"collisions over all steps: agents {totals['agent_collision_steps']:.0f} pair-steps, "
+        f"obstacles {totals['obstacle_collision_steps']:.0f}; nearest pair ever "
+        f"{_fmt(totals['min_agent_distance'])} m"
+    )
+
+
+def _fmt(value: float) -> str:
+    return "-" if not math.isfinite(value) else f"{value:.4g}"
+
+
+def _cmd_presets(args: argparse.Namespace) -> int:
+    if args.name is None:
+        for name in preset_names():
+            config = load_config(name)
+            print(f"{name:<24}{config.title}")
+        return 0
+    load_config(args.name)  # validates
+    print(json.dumps(read_preset(args.name), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

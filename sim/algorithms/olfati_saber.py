@@ -1,0 +1,344 @@
+"""Olfati-Saber's flocking algorithm as coded in SwarmLab (spec §7). Output: v + dt a.
+
+Positions and velocities are turned to (north, east, up) first, as SwarmLab does. For agent i:
+
+- position matching (§7.2): a_pm = sum_j phi(d_ij) (p_j - p_i)/d_ij with
+  phi(z) = d/dz[rho(z) psi(z)], psi the sigmoid potential with psi(d_ref) = 0 and
+  psi'(z) -> a (attraction) far, -b (repulsion) near, rho the bump of radius r (§7.1);
+- navigation (§7.3): migration a_vm = c_vm (v_ref u_ref - v_i); with migration off,
+  velocity matching c_vm sum_j (v_j - v_i) (SwarmLab's linear-indexing bug Q3 on request);
+- arena (§7.4): a smooth sinusoidal push of c_arena within d_arena of a wall;
+- obstacles as beta-agents (§7.5) within r0 of a surface, with SwarmLab's gamma point at
+  c + lambda u_ref and its double d_ref shift (quirk Q10, kept: it shapes the paper's results);
+- v_cmd = v + dt a; noise; caps only with ``quirks.olfati_saturation`` (SwarmLab never caps,
+  Q1). Distances are Euclidean throughout (no sigma-norm).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from sim._params import FrozenModel, param
+from sim.algorithms.common import add_noise, saturate
+from sim.algorithms.registry import AlgorithmInput, register_algorithm
+
+UP = np.array([1.0, 1.0, -1.0])
+"""Multiplying a NED vector by UP gives (north, east, up) and back."""
+
+ARENA_WIDTH = 1.5
+"""Width d_arena of the arena walls' ramp [m] (spec §20.2)."""
+ARENA_PUSH = 10.0
+"""Push c_arena of the arena walls [m/s²] (spec §20.2)."""
+
+
+class OlfatiSaberParams(FrozenModel):
+    """Gains of Olfati-Saber's algorithm (spec §20.4); d_ref and r come from the swarm."""
+
+    c_vm: float = param(3.0, "Velocity matching / migration gain", unit="1/s", ge=0, live=True)
+    a: float = param(1.0, "Attraction asymptote a", unit="m/s^2", gt=0, live=True)
+    b: float = param(5.0, "Repulsion asymptote b", unit="m/s^2", gt=0, live=True)
+    delta: float = param(
+        0.2, "Bump function: start of the decay, fraction of r", gt=0, lt=1, live=True
+    )
+    k: float = param(2.0, "Bump function exponent", gt=0, le=10, live=True)
+    r0: float = param(
+        10.0, "Obstacle interaction range from the surface", unit="m", gt=0, live=True
+    )
+    lambda_: float = param(
+        1.0, "Offset of the gamma point from an obstacle centre", unit="m", ge=0, live=True
+    )
+    c_pm_obs: float = param(5.0, "Obstacle position gain", ge=0, live=True)
+    c_vm_obs: float | None = param(
+        None, "Obstacle velocity gain (None: c_vm)", unit="1/s", ge=0, live=True
+    )
+
+
+@numba.njit(cache=True)
+def psi(z: float, a: float, b: float, d_ref: float) -> float:
+    """Potential psi(z) of spec §7.1 [m²/s²]; psi(d_ref) = 0."""
+    c = (b - a) / (2.0 * math.sqrt(a * b))
+    s = z - d_ref + c
+    return 0.5 * (
+        (a + b) * (math.sqrt(1.0 + s * s) - math.sqrt(1.0 + c * c)) + (a - b) * (z - d_ref)
+    )
+
+
+@numba.njit(cache=True)
+def psi_prime(z: float, a: float, b: float, d_ref: float) -> float:
+    """Action function psi'(z) of spec §7.1 [m/s²]: 0 at d_ref, -> a far, -> -b near."""
+    c = (b - a) / (2.0 * math.sqrt(a * b))
+    s = z - d_ref + c
+    return 0.5 * ((a + b) * s / math.sqrt(1.0 + s * s) + (a - b))
+
+
+@numba.njit(cache=True)
+def bump(s: float, delta: float, k: float) -> float:
+    """Bump rho on the normalised argument s = z/r: 1 below delta, smooth to 0 at 1 (§7.1)."""
+    if s < delta:
+        return 1.0
+    if s < 1.0:
+        return (0.5 * (1.0 + math.cos(math.pi * (s - delta) / (1.0 - delta)))) ** k
+    return 0.0
+
+
+@numba.njit(cache=True)
+def bump_slope(s: float, delta: float, k: float) -> float:
+    """d rho / d s inside (delta, 1), 0 elsewhere (§7.1)."""
+    if s <= delta or s >= 1.0:
+        return 0.0
+    theta = math.pi * (s - delta) / (1.0 - delta)
+    return (
+        -(math.pi * k / (2.0**k * (1.0 - delta)))
+        * (1.0 + math.cos(theta)) ** (k - 1.0)
+        * math.sin(theta)
+    )
+
+
+@numba.njit(cache=True)
+def pair_gain(
+    z: float, a: float, b: float, d_ref: float, r: float, delta: float, k: float
+) -> float:
+    """phi(z) = rho'(z/r) psi(z)/r + rho(z/r) psi'(z) = d/dz[rho psi] [m/s²] (§7.1)."""
+    s = z / r
+    return bump_slope(s, delta, k) * psi(z, a, b, d_ref) / r + bump(s, delta, k) * psi_prime(
+        z, a, b, d_ref
+    )
+
+
+@numba.njit(cache=True)
+def _beta_agent(
+    acc: npt.NDArray[np.float64],
+    p: npt.NDArray[np.float64],
+    v: npt.NDArray[np.float64],
+    centre: npt.NDArray[np.float64],
+    radius: float,
+    u_ref: npt.NDArray[np.float64],
+    dim: int,
+    r0: float,
+    lam: float,
+    c_pm_obs: float,
+    c_vm_obs: float,
+    a: float,
+    b: float,
+    d_ref: float,
+    r: float,
+    delta: float,
+    k: float,
+) -> None:
+    """Add one obstacle's beta-agent and gamma-point terms to acc on ``dim`` axes (§7.5)."""
+    dc = 0.0
+    for q in range(dim):
+        dc += (p[q] - centre[q]) ** 2
+    dc = math.sqrt(dc)
+    d = dc - radius
+    if d >= r0 or d == 0.0 or dc == 0.0:
+        return
+    mu = radius / (radius + d)
+    q_hat = np.empty(dim)
+    v_dot = 0.0
+    for q in range(dim):
+        q_hat[q] = mu * p[q] + (1.0 - mu) * centre[q] - p[q]  # q_hat - p
+        v_dot += v[q] * q_hat[q]
+    mu_dot = radius * (v_dot / d) / (radius + d) ** 2
+    dg = 0.0
+    for q in range(dim):
+        dg += (centre[q] + lam * u_ref[q] - p[q]) ** 2
+    dg = math.sqrt(dg)
+    # SwarmLab evaluates the bump on d/r0 against delta * r, which is always 1 (Q10)
+    weight = c_pm_obs * bump(d / r0 / r, delta, k)
+    g_q = pair_gain(d - d_ref, a, b, d_ref, r, delta, k) / d
+    g_g = pair_gain(dg - d_ref, a, b, d_ref, r, delta, k) / dg if dg > 0.0 else 0.0
+    for q in range(dim):
+        p_hat = mu * v[q] - radius * (mu_dot / mu) * q_hat[q] / d
+        gp = centre[q] + lam * u_ref[q] - p[q]
+        acc[q] += weight * (g_q * q_hat[q] + g_g * gp) + c_vm_obs * (p_hat - v[q])
+
+
+@numba.njit(cache=True)
+def acceleration(
+    pos: npt.NDArray[np.float64],
+    vel: npt.NDArray[np.float64],
+    nbr_idx: npt.NDArray[np.int64],
+    nbr_count: npt.NDArray[np.int64],
+    cylinders: npt.NDArray[np.float64],
+    spheres: npt.NDArray[np.float64],
+    arena: npt.NDArray[np.float64],
+    use_arena: bool,
+    arena_swarmlab_ramp: bool,
+    u_ref: npt.NDArray[np.float64],
+    velocity_matching: int,
+    a: float,
+    b: float,
+    d_ref: float,
+    r: float,
+    delta: float,
+    k: float,
+    c_vm: float,
+    r0: float,
+    lam: float,
+    c_pm_obs: float,
+    c_vm_obs: float,
+) -> npt.NDArray[np.float64]:
+    """(N, 3) acceleration a_pm + a_vm(neighbours) + a_wall + a_obs [m/s²] (north, east, up).
+
+    Inputs are in (north, east, up). ``velocity_matching``: 0 none (migration supplies the
+    navigation term), 1 c_vm sum_j (v_j - v_i), 2 SwarmLab's linear-indexing variant (Q3):
+    c_vm times element j (column-major) of the 3 x N matrix V - v_i, added to all axes.
+    ``arena`` rows are (low, high) per axis in the same frame.
+    """
+    n = pos.shape[0]
+    out = np.zeros((n, 3))
+    centre = np.zeros(3)
+    for i in range(n):
+        for m in range(nbr_count[i]):
+            j = nbr_idx[i, m]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            dz = pos[j, 2] - pos[i, 2]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            g = pair_gain(d, a, b, d_ref, r, delta, k) / d
+            out[i, 0] += g * dx
+            out[i, 1] += g * dy
+            out[i, 2] += g * dz
+            if velocity_matching == 1:
+                for q in range(3):
+                    out[i, q] += c_vm * (vel[j, q] - vel[i, q])
+            elif velocity_matching == 2:
+                scalar = vel[j // 3, j % 3] - vel[i, j % 3]
+                for q in range(3):
+                    out[i, q] += c_vm * scalar
+        if use_arena:
+            w = ARENA_WIDTH
+            for q in range(3):
+                x = pos[i, q]
+                low = arena[q, 0]
+                high = arena[q, 1]
+                if x < low:
+                    out[i, q] += ARENA_PUSH
+                elif low < x < low + w:
+                    shift = x + low if arena_swarmlab_ramp else x - low
+                    out[i, q] += (
+                        ARENA_PUSH * 0.5 * (math.sin(math.pi / w * shift + math.pi / 2) + 1)
+                    )
+                if high - w < x < high:
+                    out[i, q] -= (
+                        ARENA_PUSH
+                        * 0.5
+                        * (math.sin(math.pi / w * (x - high - w) - math.pi / 2) + 1)
+                    )
+                elif x > high:
+                    out[i, q] -= ARENA_PUSH
+        for s in range(spheres.shape[0]):
+            _beta_agent(
+                out[i],
+                pos[i],
+                vel[i],
+                spheres[s, :3],
+                spheres[s, 3],
+                u_ref,
+                3,
+                r0,
+                lam,
+                c_pm_obs,
+                c_vm_obs,
+                a,
+                b,
+                d_ref,
+                r,
+                delta,
+                k,
+            )
+        for c in range(cylinders.shape[0]):
+            centre[0] = cylinders[c, 0]
+            centre[1] = cylinders[c, 1]
+            _beta_agent(
+                out[i],
+                pos[i],
+                vel[i],
+                centre,
+                cylinders[c, 2],
+                u_ref,
+                2,
+                r0,
+                lam,
+                c_pm_obs,
+                c_vm_obs,
+                a,
+                b,
+                d_ref,
+                r,
+                delta,
+                k,
+            )
+    return out
+
+
+def _geometry_up(inp: AlgorithmInput) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Spheres (S, 4) and arena (3, 2) in (north, east, up).
+
+    SwarmLab reads the NED sphere centres and arena z-bounds as if they were 'up' (quirk Q9);
+    by default they are converted, so both algorithms see the same obstacles.
+    """
+    spheres = inp.world.spheres.copy()
+    arena = np.zeros((3, 2)) if inp.world.arena is None else inp.world.arena.copy()
+    if not inp.quirks.olfati_z_up_geometry:
+        spheres[:, 2] *= -1.0
+        arena[2] = -arena[2, ::-1]
+    return spheres, arena
+
+
+@register_algorithm(
+    "olfati_saber",
+    params_model=OlfatiSaberParams,
+    section="olfati_saber",
+    modes=("migration", "self_propulsion"),
+    description="Olfati-Saber 2006 as coded in SwarmLab: lattice potential, beta-agents",
+)
+def olfati_saber(inp: AlgorithmInput) -> npt.NDArray[np.float64]:
+    """Velocity commands (N, 3) [m/s], NED, of SwarmLab's Olfati-Saber algorithm (spec §7).
+
+    Mode 'self_propulsion' means no migration: agents match their neighbours' velocities.
+    """
+    p: OlfatiSaberParams = inp.params
+    swarm = inp.swarm
+    pos = inp.pos * UP
+    vel = inp.vel * UP
+    u_ref = np.asarray(swarm.u_ref) * UP
+    migration = swarm.mode == "migration"
+    matching = 0 if migration else (2 if inp.quirks.olfati_velocity_matching == "swarmlab" else 1)
+    spheres, arena = _geometry_up(inp)
+    acc = acceleration(
+        pos,
+        vel,
+        inp.neighbours.idx,
+        inp.neighbours.count,
+        inp.world.cylinders,
+        spheres,
+        arena,
+        inp.world.arena is not None,
+        inp.quirks.olfati_arena_ramp == "swarmlab",
+        u_ref,
+        matching,
+        p.a,
+        p.b,
+        swarm.d_ref,
+        math.inf if swarm.r is None else swarm.r,
+        p.delta,
+        p.k,
+        p.c_vm,
+        p.r0,
+        p.lambda_,
+        p.c_pm_obs,
+        p.c_vm if p.c_vm_obs is None else p.c_vm_obs,
+    )
+    if migration:
+        acc += p.c_vm * (swarm.v_ref * u_ref - vel)
+    cmd = (vel + inp.dt * acc) * UP
+    cmd = add_noise(cmd, swarm.c_r, inp.rng)
+    if inp.quirks.olfati_saturation:
+        cmd = saturate(cmd, inp.vel, swarm.max_v, swarm.max_a, inp.dt)
+    return cmd

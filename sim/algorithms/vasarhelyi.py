@@ -1,0 +1,210 @@
+"""Vasarhelyi's flocking algorithm as coded in SwarmLab (spec §6). Output: desired velocity.
+
+For agent i with neighbours j (spec §5), all in NED:
+
+- repulsion/attraction (§6.2): v_rep = sum_j p_rep (d_ij - r0_rep) (p_j - p_i)/d_ij, a linear
+  spring on both sides of r0_rep (SwarmLab adds the attraction to Vasarhelyi et al. 2018);
+- friction (§6.3): with v_ij = |v_j - v_i| and t_ij = max(D(d_ij - r0_fric, a_fric, p_fric),
+  v_fric), if v_ij > t_ij: v_fric += C_fric (v_ij - t_ij) (v_i - v_j)/v_ij. The sign is
+  SwarmLab's (anti-alignment, quirk Q2); ``quirks.friction = "alignment"`` uses (v_j - v_i);
+- arena walls (§6.4) and obstacles (§6.5) act through shill agents moving at v_shill away from
+  the wall or obstacle surface, with limit D(d - r0_shill, a_shill, p_shill) and gain 1;
+- the navigation term (§6.6), optional noise, then the speed and acceleration caps (§6.7).
+
+D(r, a, p) is the braking curve of §6.1. At r = 0 SwarmLab evaluates sqrt(-a²/p²) (quirk Q7);
+here D(0) = 0, as in the original paper.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from sim._params import FrozenModel, param
+from sim.algorithms.common import add_noise, navigation_velocity, saturate
+from sim.algorithms.registry import AlgorithmInput, register_algorithm
+
+
+class VasarhelyiParams(FrozenModel):
+    """Gains of Vasarhelyi's algorithm (spec §20.3)."""
+
+    r0_rep: float | None = param(
+        None,
+        "Spring rest length of repulsion/attraction (None: swarm.d_ref)",
+        unit="m",
+        gt=0,
+        live=True,
+    )
+    p_rep: float = param(0.03, "Repulsion/attraction gain", unit="1/s", ge=0, le=10, live=True)
+    r0_fric: float = param(85.3, "Friction: distance of zero slack", unit="m", ge=0, live=True)
+    c_fric: float = param(0.05, "Friction gain C_fric", ge=0, le=10, live=True)
+    v_fric: float = param(0.63, "Friction: velocity slack", unit="m/s", ge=0, live=True)
+    p_fric: float = param(3.2, "Friction: braking-curve gain", unit="1/s", gt=0, live=True)
+    a_fric: float = param(
+        4.16, "Friction: braking-curve acceleration", unit="m/s^2", gt=0, live=True
+    )
+    r0_shill: float = param(0.3, "Shill agents: distance of zero slack", unit="m", ge=0, live=True)
+    v_shill: float = param(13.6, "Shill agents: speed", unit="m/s", ge=0, live=True)
+    p_shill: float = param(3.55, "Shill agents: braking-curve gain", unit="1/s", gt=0, live=True)
+    a_shill: float = param(
+        3.02, "Shill agents: braking-curve acceleration", unit="m/s^2", gt=0, live=True
+    )
+
+
+@numba.njit(cache=True)
+def braking_curve(r: float, a: float, p: float) -> float:
+    """Ideal braking curve D(r, a, p) [m/s] (spec §6.1): 0 for r <= 0, r p on the linear part
+    (r p < a/p), sqrt(2 a r - a²/p²) beyond."""
+    if r <= 0.0:
+        return 0.0
+    if r * p < a / p:
+        return r * p
+    return math.sqrt(2.0 * a * r - a * a / (p * p))
+
+
+@numba.njit(cache=True)
+def _shill(
+    out: npt.NDArray[np.float64],
+    i: int,
+    vel_i: npt.NDArray[np.float64],
+    shill_vel: npt.NDArray[np.float64],
+    dim: int,
+    dist: float,
+    r0_shill: float,
+    a_shill: float,
+    p_shill: float,
+) -> None:
+    """Add one shill agent's term to out[i] on the first ``dim`` axes (spec §6.4–6.5)."""
+    v_is = 0.0
+    for k in range(dim):
+        v_is += (vel_i[k] - shill_vel[k]) ** 2
+    v_is = math.sqrt(v_is)
+    limit = braking_curve(dist - r0_shill, a_shill, p_shill)
+    if v_is > limit:
+        gain = (v_is - limit) / v_is
+        for k in range(dim):
+            out[i, k] += gain * (shill_vel[k] - vel_i[k])
+
+
+@numba.njit(cache=True)
+def interaction_velocity(
+    pos: npt.NDArray[np.float64],
+    vel: npt.NDArray[np.float64],
+    nbr_idx: npt.NDArray[np.int64],
+    nbr_count: npt.NDArray[np.int64],
+    cylinders: npt.NDArray[np.float64],
+    spheres: npt.NDArray[np.float64],
+    arena: npt.NDArray[np.float64],
+    use_arena: bool,
+    r0_rep: float,
+    p_rep: float,
+    r0_fric: float,
+    c_fric: float,
+    v_fric: float,
+    p_fric: float,
+    a_fric: float,
+    r0_shill: float,
+    v_shill: float,
+    p_shill: float,
+    a_shill: float,
+    friction_sign: float,
+) -> npt.NDArray[np.float64]:
+    """(N, 3) sum v_rep + v_fric + v_wall + v_obs of spec §6.2–6.5 [m/s], NED.
+
+    ``friction_sign`` is +1 for SwarmLab's (v_i - v_j) direction and -1 for (v_j - v_i).
+    """
+    n = pos.shape[0]
+    out = np.zeros((n, 3))
+    shill_vel = np.zeros(3)
+    for i in range(n):
+        for m in range(nbr_count[i]):
+            j = nbr_idx[i, m]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            dz = pos[j, 2] - pos[i, 2]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            g = p_rep * (d - r0_rep) / d
+            out[i, 0] += g * dx
+            out[i, 1] += g * dy
+            out[i, 2] += g * dz
+            ux = vel[i, 0] - vel[j, 0]
+            uy = vel[i, 1] - vel[j, 1]
+            uz = vel[i, 2] - vel[j, 2]
+            v_ij = math.sqrt(ux * ux + uy * uy + uz * uz)
+            limit = max(braking_curve(d - r0_fric, a_fric, p_fric), v_fric)
+            if v_ij > limit:
+                g = friction_sign * c_fric * (v_ij - limit) / v_ij
+                out[i, 0] += g * ux
+                out[i, 1] += g * uy
+                out[i, 2] += g * uz
+        if use_arena:
+            for k in range(3):
+                for side in range(2):
+                    shill_vel[:] = 0.0
+                    shill_vel[k] = v_shill if side == 0 else -v_shill
+                    dist = abs(pos[i, k] - arena[k, side])
+                    _shill(out, i, vel[i], shill_vel, 3, dist, r0_shill, a_shill, p_shill)
+        for s in range(spheres.shape[0]):
+            ex = pos[i, 0] - spheres[s, 0]
+            ey = pos[i, 1] - spheres[s, 1]
+            ez = pos[i, 2] - spheres[s, 2]
+            dc = math.sqrt(ex * ex + ey * ey + ez * ez)
+            if dc == 0.0:
+                continue
+            shill_vel[0] = v_shill * ex / dc
+            shill_vel[1] = v_shill * ey / dc
+            shill_vel[2] = v_shill * ez / dc
+            _shill(out, i, vel[i], shill_vel, 3, dc - spheres[s, 3], r0_shill, a_shill, p_shill)
+        for c in range(cylinders.shape[0]):
+            ex = pos[i, 0] - cylinders[c, 0]
+            ey = pos[i, 1] - cylinders[c, 1]
+            dc = math.sqrt(ex * ex + ey * ey)
+            if dc == 0.0:
+                continue
+            shill_vel[0] = v_shill * ex / dc
+            shill_vel[1] = v_shill * ey / dc
+            shill_vel[2] = 0.0
+            _shill(out, i, vel[i], shill_vel, 2, dc - cylinders[c, 2], r0_shill, a_shill, p_shill)
+    return out
+
+
+@register_algorithm(
+    "vasarhelyi",
+    params_model=VasarhelyiParams,
+    section="vasarhelyi",
+    description="Vasarhelyi et al. 2018 as coded in SwarmLab: springs, friction, shill agents",
+)
+def vasarhelyi(inp: AlgorithmInput) -> npt.NDArray[np.float64]:
+    """Velocity commands (N, 3) [m/s], NED, of SwarmLab's Vasarhelyi algorithm (spec §6)."""
+    p: VasarhelyiParams = inp.params
+    swarm = inp.swarm
+    world = inp.world
+    arena = world.arena if world.arena is not None else np.zeros((3, 2))
+    v_des = interaction_velocity(
+        inp.pos,
+        inp.vel,
+        inp.neighbours.idx,
+        inp.neighbours.count,
+        world.cylinders,
+        world.spheres,
+        arena,
+        world.arena is not None,
+        swarm.d_ref if p.r0_rep is None else p.r0_rep,
+        p.p_rep,
+        p.r0_fric,
+        p.c_fric,
+        p.v_fric,
+        p.p_fric,
+        p.a_fric,
+        p.r0_shill,
+        p.v_shill,
+        p.p_shill,
+        p.a_shill,
+        1.0 if inp.quirks.friction == "anti_alignment" else -1.0,
+    )
+    v_des += navigation_velocity(inp.pos, inp.vel, swarm)
+    v_des = add_noise(v_des, swarm.c_r, inp.rng)
+    return saturate(v_des, inp.vel, swarm.max_v, swarm.max_a, inp.dt)

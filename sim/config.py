@@ -1,0 +1,439 @@
+"""Configuration of a run: pydantic models with SwarmLab's defaults, presets and overrides.
+
+A :class:`Config` is built from defaults (spec §20), then a preset TOML file, then dotted
+``key=value`` overrides (``swarm.nb_agents=25``). Every error names the field that is wrong.
+
+Sections (``Config`` fields): ``sim`` (time), ``swarm`` (agents, neighbours, migration,
+initial cube), ``vasarhelyi`` and ``olfati_saber`` (algorithm gains), ``map`` (obstacles),
+``quirks`` (how SwarmLab's known quirks, spec §22, are treated), ``plugins`` (parameters of
+algorithms registered outside this package).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Iterable, Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
+
+from sim._params import FrozenModel, is_live, param
+from sim.algorithms.olfati_saber import OlfatiSaberParams
+from sim.algorithms.vasarhelyi import VasarhelyiParams
+
+Vector3 = tuple[float, float, float]
+
+MAX_AGENTS = 50_000
+"""Largest swarm accepted (memory for the neighbour arrays and records stays a few GB)."""
+
+
+class ConfigError(ValueError):
+    """A configuration problem; the message names the field (``swarm.nb_agents: ...``)."""
+
+
+class SimParams(FrozenModel):
+    """Time keeping (spec §4.1). The loop runs ``round(end_time / dt)`` steps of ``dt``."""
+
+    dt: float = param(0.01, "Simulation step", unit="s", gt=0, le=0.1)
+    end_time: float = param(120.0, "Simulated duration", unit="s", gt=0, le=86_400)
+    seed: int = param(5, "Random seed (initial positions, noise, random maps)", ge=0, le=2**32 - 1)
+    sample_period: float = param(
+        0.1, "Period of recorded metrics and trajectory samples", unit="s", gt=0, le=3600
+    )
+    record_trajectory: bool = param(True, "Keep positions and velocities at every sample")
+
+    @model_validator(mode="after")
+    def _sample_period_is_whole_steps(self) -> SimParams:
+        ratio = self.sample_period / self.dt
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(
+                f"sample_period ({self.sample_period} s) must be a whole number of steps "
+                f"of dt ({self.dt} s)"
+            )
+        if self.end_time < self.dt:
+            raise ValueError("end_time must be at least one step dt")
+        return self
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps of the run."""
+        return round(self.end_time / self.dt)
+
+    @property
+    def steps_per_sample(self) -> int:
+        """Steps between two recorded samples."""
+        return round(self.sample_period / self.dt)
+
+
+class SwarmParams(FrozenModel):
+    """The swarm: agents, algorithm, neighbour rule, migration and initial cube (spec §20.2)."""
+
+    nb_agents: int = param(5, "Number of agents", ge=1, le=MAX_AGENTS)
+    algorithm: str = param("vasarhelyi", "Swarm algorithm, by registered name", live=True)
+    dynamics: str = param("point_mass", "Agent dynamics, by registered name")
+    r: float | None = param(
+        150.0, "Metric neighbourhood radius (None: unlimited)", unit="m", gt=0, live=True
+    )
+    max_neig: int | None = param(
+        10, "Topological cap nn: nearest neighbours kept (None: unlimited)", ge=1, live=True
+    )
+    r_coll: float = param(
+        0.5,
+        "Collision radius of an agent (pairs collide below 2 r_coll)",
+        unit="m",
+        gt=0,
+        live=True,
+    )
+    d_ref: float = param(25.0, "Reference inter-agent distance", unit="m", gt=0, le=1000, live=True)
+    v_ref: float = param(6.0, "Reference (migration) speed", unit="m/s", ge=0, le=100, live=True)
+    u_ref: Vector3 = param(
+        (1.0, 0.0, 0.0), "Migration direction, NED (normalised on load)", live=True
+    )
+    mode: Literal["migration", "goal", "self_propulsion"] = param(
+        "migration",
+        "Navigation term: migration along u_ref, goal x_goal, or self-propulsion",
+        live=True,
+    )
+    x_goal: Vector3 | None = param(None, "Goal point for mode 'goal', NED", unit="m", live=True)
+    max_v: float | None = param(7.0, "Speed cap (None: no cap)", unit="m/s", gt=0, live=True)
+    max_a: float | None = param(
+        10.0, "Acceleration cap (None: no cap)", unit="m/s^2", gt=0, live=True
+    )
+    c_r: float = param(
+        0.0, "Std of additive Gaussian velocity noise (0: none)", unit="m/s", ge=0, live=True
+    )
+    init_corner: Vector3 = param(
+        (-10.0, 150.0, -50.0), "Corner P0 of the initial cube, NED", unit="m"
+    )
+    init_edge: float = param(20.0, "Edge P of the initial cube", unit="m", ge=0, le=100_000)
+    init_rng: Literal["matlab", "numpy"] = param(
+        "matlab",
+        "Initial positions from MATLAB's Mersenne Twister stream (SwarmLab's exact starts) "
+        "or numpy's default generator",
+    )
+    min_spacing: float = param(
+        0.0, "Minimum initial distance between agents (numpy generator only)", unit="m", ge=0
+    )
+
+    @field_validator("u_ref")
+    @classmethod
+    def _normalise_u_ref(cls, value: Vector3) -> Vector3:
+        norm = math.sqrt(sum(c * c for c in value))
+        if not math.isfinite(norm) or norm < 1e-9:
+            raise ValueError("u_ref must be a finite, non-zero vector")
+        return (value[0] / norm, value[1] / norm, value[2] / norm)
+
+    @field_validator("u_ref", "x_goal", "init_corner")
+    @classmethod
+    def _finite(cls, value: Vector3 | None) -> Vector3 | None:
+        if value is not None and not all(math.isfinite(c) for c in value):
+            raise ValueError("components must be finite numbers")
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self) -> SwarmParams:
+        if self.mode == "goal" and self.x_goal is None:
+            raise ValueError("mode 'goal' needs x_goal")
+        if self.min_spacing > 0 and self.init_rng == "matlab":
+            raise ValueError("min_spacing needs init_rng = 'numpy' (SwarmLab enforces none)")
+        return self
+
+
+Cylinder = tuple[float, float, float]
+Sphere = tuple[float, float, float, float]
+
+
+class MapParams(FrozenModel):
+    """Obstacles and arena (spec §8). Cylinders are vertical and infinitely tall."""
+
+    enabled: bool = param(True, "Cylinder map on (SwarmLab's ACTIVE_ENVIRONMENT)")
+    generator: Literal["shifted_grid", "grid", "random_forest", "list"] = param(
+        "shifted_grid",
+        "Cylinder layout: SwarmLab's shifted grid, its regular grid, a seeded random forest, "
+        "or the explicit list 'cylinders'",
+    )
+    width: float = param(300.0, "Side of the square map", unit="m", gt=0, le=100_000)
+    max_height: float = param(100.0, "Building height (drawing only)", unit="m", gt=0)
+    nb_blocks: int = param(4, "Buildings per row (grids)", ge=1, le=100)
+    street_width_perc: float = param(0.5, "Street share of a block (grids)", gt=0, lt=1)
+    bl_corner: tuple[float, float] = param(
+        (0.0, 0.0), "South-west corner of the map (north, east)", unit="m"
+    )
+    density: float = param(
+        0.17, "Random forest: fraction of the map area covered by trunks", gt=0, le=0.6
+    )
+    radius_min: float = param(3.0, "Random forest: smallest trunk radius", unit="m", gt=0)
+    radius_max: float = param(10.0, "Random forest: largest trunk radius", unit="m", gt=0)
+    min_gap: float = param(
+        8.0, "Random forest: smallest free gap between two trunks", unit="m", ge=0
+    )
+    seed: int | None = param(None, "Seed of the random forest (None: sim.seed)", ge=0, le=2**32 - 1)
+    start_clearance: float = param(
+        10.0, "Random forest: no trunk within this distance of the initial cube", unit="m", ge=0
+    )
+    cylinders: list[Cylinder] = param(
+        [], "Explicit cylinders (north, east, radius) for generator 'list'", unit="m"
+    )
+    spheres_enabled: bool = param(False, "Spherical obstacles on")
+    spheres: list[Sphere] = param(
+        [(-70.0, 50.0, 5.0, 50.0), (70.0, 50.0, 5.0, 50.0), (0.0, 200.0, 5.0, 50.0)],
+        "Spheres (north, east, down, radius)",
+        unit="m",
+    )
+    arena_enabled: bool = param(False, "Cubic arena walls on")
+    arena: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] = param(
+        ((-100.0, 100.0), (-100.0, 100.0), (-100.0, 100.0)),
+        "Arena bounds per NED axis (low, high)",
+        unit="m",
+    )
+
+    @model_validator(mode="after")
+    def _consistent(self) -> MapParams:
+        if self.radius_min > self.radius_max:
+            raise ValueError("radius_min must not exceed radius_max")
+        for low, high in self.arena:
+            if not low < high:
+                raise ValueError("arena bounds must satisfy low < high on every axis")
+        for shape in (*self.cylinders, *self.spheres):
+            if not all(math.isfinite(c) for c in shape) or shape[-1] <= 0:
+                raise ValueError("obstacles need finite coordinates and a positive radius")
+        return self
+
+
+class QuirkParams(FrozenModel):
+    """How SwarmLab's quirks (spec §22) are treated. Defaults reproduce the paper's results.
+
+    The full table, with the reason for each default, is in docs/quirks.md.
+    """
+
+    olfati_saturation: bool = param(
+        False,
+        "Q1: cap Olfati-Saber commands by max_v and max_a (SwarmLab never does)",
+        live=True,
+    )
+    friction: Literal["anti_alignment", "alignment"] = param(
+        "anti_alignment",
+        "Q2: Vasarhelyi friction pushes away from neighbours' velocities as coded "
+        "('anti_alignment') or toward them ('alignment')",
+        live=True,
+    )
+    olfati_velocity_matching: Literal["fixed", "swarmlab"] = param(
+        "fixed",
+        "Q3: Olfati-Saber velocity matching (migration off) as c_vm (v_j - v_i), or SwarmLab's "
+        "linear-indexing bug",
+        live=True,
+    )
+    metric_neighbourhood: Literal["fixed", "swarmlab"] = param(
+        "fixed",
+        "Q6: nearest-nn cut of the metrics' graph applied per agent, or SwarmLab's column bug",
+        live=True,
+    )
+    olfati_arena_ramp: Literal["fixed", "swarmlab"] = param(
+        "fixed",
+        "Q8: Olfati-Saber lower arena ramp uses (x - x_low) or SwarmLab's (x + x_low)",
+        live=True,
+    )
+    olfati_z_up_geometry: bool = param(
+        False,
+        "Q9: read sphere centres and arena z-bounds as 'up' in Olfati-Saber, as SwarmLab does",
+        live=True,
+    )
+
+
+class Config(FrozenModel):
+    """A complete, validated run description."""
+
+    title: str = Field("", description="Short name shown in listings", max_length=200)
+    description: str = Field("", description="What the scenario shows", max_length=4000)
+    sim: SimParams = SimParams()
+    swarm: SwarmParams = SwarmParams()
+    vasarhelyi: VasarhelyiParams = VasarhelyiParams()
+    olfati_saber: OlfatiSaberParams = OlfatiSaberParams()
+    map: MapParams = MapParams()
+    quirks: QuirkParams = QuirkParams()
+    plugins: dict[str, dict[str, Any]] = Field(
+        default_factory=dict,
+        description="Parameters of algorithms registered outside this package, by name",
+    )
+
+    @model_validator(mode="after")
+    def _known_plugins(self) -> Config:
+        from sim.algorithms import get_algorithm, known_algorithms
+        from sim.dynamics import known_dynamics
+
+        if self.swarm.algorithm not in known_algorithms():
+            raise ValueError(
+                f"swarm.algorithm: unknown algorithm {self.swarm.algorithm!r}; "
+                f"known: {', '.join(known_algorithms())}"
+            )
+        if self.swarm.dynamics not in known_dynamics():
+            raise ValueError(
+                f"swarm.dynamics: unknown dynamics {self.swarm.dynamics!r}; "
+                f"known: {', '.join(known_dynamics())}"
+            )
+        spec = get_algorithm(self.swarm.algorithm)
+        if self.swarm.mode not in spec.modes:
+            raise ValueError(
+                f"swarm.mode: {self.swarm.algorithm} does not support mode "
+                f"{self.swarm.mode!r}; supported: {', '.join(spec.modes)}"
+            )
+        for name, values in self.plugins.items():
+            if name not in known_algorithms():
+                raise ValueError(f"plugins.{name}: no algorithm of that name is registered")
+            model = get_algorithm(name).params_model
+            if model is not None:
+                try:
+                    model.model_validate(values)
+                except ValidationError as err:
+                    raise ValueError(f"plugins.{name}: {format_validation_error(err)}") from err
+        return self
+
+    def algorithm_params(self, name: str | None = None) -> BaseModel | None:
+        """The parameter model of algorithm ``name`` (default: the selected one)."""
+        from sim.algorithms import get_algorithm
+
+        spec = get_algorithm(name or self.swarm.algorithm)
+        if spec.section is not None:
+            return getattr(self, spec.section)
+        if spec.params_model is None:
+            return None
+        return spec.params_model.model_validate(self.plugins.get(spec.name, {}))
+
+
+# --------------------------------------------------------------------------------------------
+# Errors, overrides and presets
+
+
+def format_validation_error(err: ValidationError, *, prefix: str = "") -> str:
+    """One line per problem, each starting with the dotted field path."""
+    lines = []
+    for problem in err.errors():
+        loc = ".".join(str(part) for part in problem["loc"] if part != "__root__")
+        msg = problem["msg"].removeprefix("Value error, ")
+        if problem["type"] == "extra_forbidden":
+            msg = "unknown key" + _suggestion(prefix, problem["loc"])
+        path = ".".join(p for p in (prefix, loc) if p)
+        lines.append(f"{path}: {msg}" if path else msg)
+    return "\n".join(lines)
+
+
+def _suggestion(prefix: str, loc: tuple[Any, ...]) -> str:
+    model: type[BaseModel] = Config
+    for part in loc[:-1]:
+        field = model.model_fields.get(str(part))
+        annotation = getattr(field, "annotation", None)
+        if not (isinstance(annotation, type) and issubclass(annotation, BaseModel)):
+            return ""
+        model = annotation
+    close = difflib.get_close_matches(str(loc[-1]), list(model.model_fields), n=1)
+    return (
+        f" (did you mean {close[0]!r}?)" if close else f" (known: {', '.join(model.model_fields)})"
+    )
+
+
+def validate_config(data: Mapping[str, Any]) -> Config:
+    """Build a Config from plain data, raising :class:`ConfigError` naming each bad field."""
+    try:
+        return Config.model_validate(dict(data))
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err)) from None
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Split ``"swarm.nb_agents=25"`` into a key and a value read as TOML (else a string)."""
+    key, sep, raw = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"override {text!r}: expected dotted.key=value")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    if raw.lower() in ("none", "null"):
+        value = None
+    return key, value
+
+
+def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """A deep copy of ``data`` with each dotted key set (``{"sim.end_time": 5}``)."""
+    result = _deep_copy(data)
+    for key, value in overrides.items():
+        parts = key.split(".")
+        if not all(parts):
+            raise ConfigError(f"{key}: malformed key")
+        node = result
+        for part in parts[:-1]:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"{key}: {part!r} is not a section")
+            node = child
+        node[parts[-1]] = value
+    return result
+
+
+def _deep_copy(data: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: _deep_copy(v) if isinstance(v, Mapping) else v for k, v in data.items()}
+
+
+def preset_names() -> list[str]:
+    """Names of the presets shipped in the ``presets`` package."""
+    folder = resources.files("presets")
+    return sorted(
+        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
+    )
+
+
+def read_preset(name_or_path: str | Path) -> dict[str, Any]:
+    """The raw data of a shipped preset (by name) or of any TOML file (by path)."""
+    text, origin = _preset_text(name_or_path)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{origin}: not valid TOML ({err})") from None
+
+
+def _preset_text(name_or_path: str | Path) -> tuple[str, str]:
+    name = str(name_or_path)
+    if name in preset_names():
+        return resources.files("presets").joinpath(f"{name}.toml").read_text("utf-8"), name
+    path = Path(name)
+    if path.suffix == ".toml" or path.exists():
+        try:
+            return path.read_text("utf-8"), str(path)
+        except (OSError, UnicodeDecodeError) as err:
+            raise ConfigError(f"{path}: cannot read ({err})") from None
+    raise ConfigError(
+        f"unknown preset {name!r}; known presets: {', '.join(preset_names())} "
+        "(or give a path to a .toml file)"
+    )
+
+
+def load_config(
+    preset: str | Path | None = None,
+    overrides: Mapping[str, Any] | Iterable[str] | None = None,
+) -> Config:
+    """Defaults, then a preset (name or TOML path), then dotted overrides.
+
+    ``overrides`` is a mapping ``{"swarm.nb_agents": 25}`` or strings ``"swarm.nb_agents=25"``.
+    """
+    data = read_preset(preset) if preset is not None else {}
+    if overrides is not None and not isinstance(overrides, Mapping):
+        overrides = dict(parse_override(item) for item in overrides)
+    if overrides:
+        data = apply_overrides(data, overrides)
+    return validate_config(data)
+
+
+def live_keys() -> list[str]:
+    """Dotted keys that may change during a run (declared with ``live=True``)."""
+    keys = []
+    for section, field in Config.model_fields.items():
+        model = field.annotation
+        if isinstance(model, type) and issubclass(model, BaseModel):
+            keys += [f"{section}.{name}" for name in model.model_fields if is_live(model, name)]
+    return keys

@@ -1,0 +1,341 @@
+"""The simulation loop: step order of spec §4.2, sampling, live parameter changes.
+
+Each step reads one snapshot of all agents (Jacobi update): neighbours (§5), then the swarm
+algorithm's velocity commands, then the dynamics. Collisions are counted on the state the step
+starts from. Metrics and trajectories are sampled every ``sim.sample_period``.
+
+Time alignment: sample k holds the state after ``k * steps_per_sample`` steps at exactly that
+time. SwarmLab runs ``end_time/dt + 1`` iterations and plots the state after k steps at
+(k - 1) dt (quirk Q22); here a run of ``end_time`` takes ``end_time/dt`` steps and every sample
+is plotted at its own time.
+"""
+
+from __future__ import annotations
+
+import threading
+import time as wallclock
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+import sim
+from sim.algorithms import AlgorithmInput, get_algorithm
+from sim.config import Config, ConfigError, apply_overrides, live_keys, validate_config
+from sim.dynamics import get_dynamics
+from sim.initial import initial_positions
+from sim.maps import build_world
+from sim.metrics import METRIC_NAMES, Lambda2Cache, sample_metrics
+from sim.neighbors import NeighbourFinder, Neighbours
+from sim.record import RunRecord
+from sim.state import SwarmState
+from sim.world import World, surface_distances
+
+RUNAWAY_SPEED = 1.0e4
+"""A speed above this [m/s] is taken as a diverging simulation."""
+
+MAX_RECORD_BYTES = 4 * 1024**3
+"""Largest trajectory record kept in memory (positions + velocities)."""
+
+
+class SimulationDiverged(RuntimeError):
+    """The state became non-finite or ran away; the message says where and when."""
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A copy of the live state for viewers and APIs (safe to read from another thread).
+
+    Attributes:
+        pos, vel: (N, 3) NED positions [m] and velocities [m/s].
+        time: simulated time [s]; step: steps taken.
+        neighbours: (N, k) neighbour indices of the last step (-1 padded).
+        colliding: (N,) True for agents in an agent or obstacle collision at the last step.
+        metrics: the latest sample of every series (empty before the first sample).
+        config: the configuration in force.
+    """
+
+    pos: npt.NDArray[np.float64]
+    vel: npt.NDArray[np.float64]
+    time: float
+    step: int
+    neighbours: npt.NDArray[np.int64]
+    colliding: npt.NDArray[np.bool_]
+    metrics: dict[str, float]
+    config: Config
+
+
+ProgressFn = Callable[[float, "Simulation"], None]
+
+
+class Simulation:
+    """A swarm simulation built from a :class:`~sim.config.Config`.
+
+    Use ``step(n)`` to advance, ``snapshot()`` to read, ``set_params`` to change live
+    parameters between steps (thread-safe), ``reset()`` to start over and ``run()`` to go to
+    ``sim.end_time`` and get a :class:`~sim.record.RunRecord`.
+    """
+
+    def __init__(self, config: Config) -> None:
+        self._lock = threading.Lock()
+        self._pending: Config | None = None
+        self.reset(config)
+
+    # ---------------------------------------------------------------- construction
+
+    def reset(self, config: Config | None = None) -> None:
+        """Start over from t = 0 with ``config`` (default: the current one)."""
+        with self._lock:
+            if config is None:
+                config = self._pending or self.config
+            self._pending = None
+        self.config = config
+        swarm = config.swarm
+        self.world: World = build_world(
+            config.map,
+            seed=config.sim.seed,
+            init_corner=swarm.init_corner,
+            init_edge=swarm.init_edge,
+        )
+        pos0, self.colours = initial_positions(swarm, config.sim.seed)
+        self._dynamics = get_dynamics(swarm.dynamics)
+        self.state: SwarmState = self._dynamics.init(pos0, config)
+        self._noise_rng = np.random.default_rng([config.sim.seed, 1])
+        self._prev_vel = self.state.vel.copy()
+        self._lambda2 = Lambda2Cache()
+        self._finder = NeighbourFinder(swarm.r, swarm.max_neig)
+        self._neighbours = self._finder(self.state.pos)
+        self._colliding = np.zeros(swarm.nb_agents, dtype=bool)
+        self.totals = {
+            "agent_collision_steps": 0.0,
+            "obstacle_collision_steps": 0.0,
+            "min_agent_distance": float("inf"),
+            "min_obstacle_distance": float("inf"),
+        }
+        self._last_metrics: dict[str, float] = {}
+        self._init_recorder()
+        self._sample()
+
+    def _init_recorder(self) -> None:
+        cfg = self.config.sim
+        n_samples = cfg.n_steps // cfg.steps_per_sample + 1
+        n = self.config.swarm.nb_agents
+        if cfg.record_trajectory and n_samples * n * 48 > MAX_RECORD_BYTES:
+            raise ConfigError(
+                f"sim.sample_period: a trajectory of {n_samples} samples x {n} agents exceeds "
+                f"{MAX_RECORD_BYTES // 1024**3} GiB; raise sim.sample_period or set "
+                "sim.record_trajectory = false"
+            )
+        shape = (n_samples if cfg.record_trajectory else 0, n, 3)
+        self._rec_time = np.full(n_samples, np.nan)
+        self._rec_pos = np.zeros(shape)
+        self._rec_vel = np.zeros(shape)
+        self._rec_series = {name: np.full(n_samples, np.nan) for name in METRIC_NAMES}
+        self._n_samples = 0
+
+    # ---------------------------------------------------------------- live changes
+
+    def set_params(self, changes: Mapping[str, Any]) -> Config:
+        """Queue live changes (``{"swarm.v_ref": 4}``), applied before the next step.
+
+        Only keys declared live (``sim.config.live_keys()``) are accepted; the rest need a
+        new run (``reset`` with a new config). Raises ConfigError naming the bad field; the
+        running configuration is then unchanged. Returns the configuration that will apply.
+        """
+        allowed = set(live_keys())
+        for key in changes:
+            if key not in allowed:
+                raise ConfigError(f"{key}: cannot change during a run (needs a reset)")
+        with self._lock:
+            base = self._pending or self.config
+            updated = validate_config(
+                apply_overrides(base.model_dump(mode="python"), dict(changes))
+            )
+            self._pending = updated
+        return updated
+
+    def _apply_pending(self) -> None:
+        with self._lock:
+            if self._pending is None:
+                return
+            pending, self._pending = self._pending, None
+        restart = {"nb_agents", "dynamics", "init_corner", "init_edge", "init_rng", "min_spacing"}
+        for name in restart:
+            if getattr(pending.swarm, name) != getattr(self.config.swarm, name):
+                raise ConfigError(f"swarm.{name}: cannot change during a run")
+        self.config = pending
+
+    # ---------------------------------------------------------------- stepping
+
+    def step(self, n: int = 1) -> SwarmState:
+        """Advance ``n`` steps; raises SimulationDiverged on a non-finite or runaway state."""
+        for _ in range(n):
+            self._step_once()
+        return self.state
+
+    def _step_once(self) -> None:
+        self._apply_pending()
+        cfg = self.config
+        swarm = cfg.swarm
+        state = self.state
+        self._finder.set_rule(swarm.r, swarm.max_neig)
+        nbrs = self._finder(state.pos)
+        self._neighbours = nbrs
+        self._count_collisions(state.pos, nbrs)
+        spec = get_algorithm(swarm.algorithm)
+        command = spec.law(
+            AlgorithmInput(
+                pos=state.pos,
+                vel=state.vel,
+                neighbours=nbrs,
+                world=self.world,
+                swarm=swarm,
+                params=cfg.algorithm_params(),
+                quirks=cfg.quirks,
+                dt=cfg.sim.dt,
+                rng=self._noise_rng,
+            )
+        )
+        self._check_finite(command, state)
+        self._prev_vel = state.vel
+        self.state = self._dynamics.step(state, command, cfg.sim.dt, cfg)
+        vel = self.state.vel
+        self._finder.advance(float(np.sqrt(np.einsum("ij,ij->i", vel, vel).max())), cfg.sim.dt)
+        if self.state.step % cfg.sim.steps_per_sample == 0:
+            self._sample()
+
+    def _check_finite(self, command: npt.NDArray[np.float64], state: SwarmState) -> None:
+        speed = np.sqrt(np.einsum("ij,ij->i", command, command))
+        bad = ~np.isfinite(speed) | (speed > RUNAWAY_SPEED)
+        if bad.any():
+            agent = int(np.argmax(bad))
+            value = "not finite" if not np.isfinite(speed[agent]) else f"{speed[agent]:.3g} m/s"
+            raise SimulationDiverged(
+                f"command of agent {agent} is {value} at t = {state.time:.2f} s "
+                f"({self.config.swarm.algorithm}); the simulation diverged"
+            )
+
+    def _count_collisions(self, pos: npt.NDArray[np.float64], nbrs: Neighbours) -> None:
+        """Per-step counters of spec §6.7 (pairs closer than 2 r_coll, obstacle within r_coll)."""
+        threshold = 2.0 * self.config.swarm.r_coll
+        close = nbrs.dist < threshold
+        colliding = close.any(axis=1)
+        if colliding.any():
+            i, j = np.nonzero(close)
+            pairs = np.unique(np.sort(np.stack([i, nbrs.idx[i, j]], axis=1), axis=1), axis=0)
+            self.totals["agent_collision_steps"] += len(pairs)
+        if nbrs.dist.shape[1]:
+            nearest = float(nbrs.dist[:, 0].min())
+            self.totals["min_agent_distance"] = min(self.totals["min_agent_distance"], nearest)
+        if self.world.n_obstacles:
+            surface = surface_distances(self.world, pos)
+            hit = surface < self.config.swarm.r_coll
+            self.totals["obstacle_collision_steps"] += int(hit.sum())
+            colliding |= hit.any(axis=1)
+            self.totals["min_obstacle_distance"] = min(
+                self.totals["min_obstacle_distance"], float(surface.min())
+            )
+        self._colliding = colliding
+
+    def _sample(self) -> None:
+        cfg = self.config
+        state = self.state
+        accel = (state.vel - self._prev_vel) / cfg.sim.dt
+        values = sample_metrics(
+            state.pos,
+            state.vel,
+            accel,
+            self.world,
+            r=cfg.swarm.r,
+            max_neig=cfg.swarm.max_neig,
+            r_coll=cfg.swarm.r_coll,
+            neighbourhood=cfg.quirks.metric_neighbourhood,
+            lambda2_state=self._lambda2,
+        )
+        self._last_metrics = values
+        k = self._n_samples
+        if k >= len(self._rec_time):
+            return  # live runs may go past end_time; the record stops at its planned length
+        self._rec_time[k] = state.time
+        for name, value in values.items():
+            self._rec_series[name][k] = value
+        if len(self._rec_pos):
+            self._rec_pos[k] = state.pos
+            self._rec_vel[k] = state.vel
+        self._n_samples = k + 1
+
+    # ---------------------------------------------------------------- reading
+
+    def snapshot(self) -> Snapshot:
+        """A consistent copy of the current state (call from the simulation's thread)."""
+        state = self.state
+        return Snapshot(
+            pos=state.pos.copy(),
+            vel=state.vel.copy(),
+            time=state.time,
+            step=state.step,
+            neighbours=self._neighbours.idx.copy(),
+            colliding=self._colliding.copy(),
+            metrics=dict(self._last_metrics),
+            config=self.config,
+        )
+
+    def record(self, *, status: str = "done", wall_seconds: float = 0.0) -> RunRecord:
+        """The samples taken so far as a :class:`RunRecord` (arrays are copies)."""
+        k = self._n_samples
+        return RunRecord(
+            config=self.config.model_dump(mode="json"),
+            time=self._rec_time[:k].copy(),
+            series={name: values[:k].copy() for name, values in self._rec_series.items()},
+            pos=self._rec_pos[: min(k, len(self._rec_pos))].copy(),
+            vel=self._rec_vel[: min(k, len(self._rec_vel))].copy(),
+            colours=np.asarray(self.colours, dtype=np.int64),
+            totals=dict(self.totals),
+            status=status,
+            steps=self.state.step,
+            wall_seconds=wall_seconds,
+            version=sim.__version__,
+        )
+
+    def run(
+        self,
+        *,
+        progress: ProgressFn | None = None,
+        cancel: threading.Event | Callable[[], bool] | None = None,
+        progress_every: float = 0.01,
+    ) -> RunRecord:
+        """Step to ``sim.end_time`` and return the record.
+
+        Args:
+            progress: called as ``progress(fraction_done, simulation)`` about every
+                ``progress_every`` of the run and at the end.
+            cancel: an Event (or a function returning True) that stops the run early; the
+                record then has status "cancelled".
+        """
+        total = self.config.sim.n_steps
+        every = max(1, int(total * progress_every))
+        is_cancelled = (cancel.is_set if isinstance(cancel, threading.Event) else cancel) or (
+            lambda: False
+        )
+        status = "done"
+        start = wallclock.perf_counter()
+        while self.state.step < total:
+            if is_cancelled():
+                status = "cancelled"
+                break
+            self._step_once()
+            if progress is not None and self.state.step % every == 0:
+                progress(self.state.step / total, self)
+        wall = wallclock.perf_counter() - start
+        if progress is not None and status == "done":
+            progress(1.0, self)
+        return self.record(status=status, wall_seconds=wall)
+
+
+def run_config(config: Config | Mapping[str, Any], **kwargs: Any) -> RunRecord:
+    """Build a Simulation from ``config`` (a Config or plain data) and run it to the end."""
+    if not isinstance(config, Config):
+        config = validate_config(config)
+    return Simulation(config).run(**kwargs)

@@ -1,0 +1,47 @@
+"""Small builders shared by the tests."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from sim.algorithms import AlgorithmInput
+from sim.config import Config, load_config
+from sim.neighbors import select_neighbours
+from sim.world import World
+
+
+def make_input(
+    pos: Any,
+    vel: Any = None,
+    *,
+    overrides: dict[str, Any] | None = None,
+    world: World | None = None,
+    dt: float = 0.01,
+    algorithm: str = "vasarhelyi",
+) -> tuple[AlgorithmInput, Config]:
+    """An AlgorithmInput for agents at ``pos`` (N, 3) with the defaults plus ``overrides``."""
+    pos = np.asarray(pos, dtype=float)
+    vel = np.zeros_like(pos) if vel is None else np.asarray(vel, dtype=float)
+    config = load_config(
+        None, {"swarm.nb_agents": len(pos), "swarm.algorithm": algorithm, **(overrides or {})}
+    )
+    nbrs = select_neighbours(pos, config.swarm.r, config.swarm.max_neig)
+    inp = AlgorithmInput(
+        pos=pos,
+        vel=vel,
+        neighbours=nbrs,
+        world=world or World.empty(),
+        swarm=config.swarm,
+        params=config.algorithm_params(),
+        quirks=config.quirks,
+        dt=dt,
+        rng=np.random.default_rng(0),
+    )
+    return inp, config
+
+
+def cylinders(*rows: tuple[float, float, float]) -> World:
+    """A world holding only the given cylinders (north, east, radius)."""
+    return World(np.array(rows, dtype=float), np.full(len(rows), 100.0), np.zeros((0, 4)), None)
