@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import json
 import math
 import sys
@@ -62,6 +64,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--out", type=Path, help="folder for config.json, metrics.csv, trajectory.npz")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="FILE_OR_MODULE",
+        help="import an algorithm plug-in first (a .py file or a module name; repeatable)",
+    )
     run.set_defaults(func=_cmd_run)
 
     presets = sub.add_parser("presets", help="list the presets, or print one")
@@ -74,7 +83,26 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def load_plugins(names: Sequence[str]) -> None:
+    """Import each plug-in (a .py path or a module name) so its algorithms register."""
+    for name in names:
+        path = Path(name)
+        try:
+            if path.suffix == ".py":
+                spec = importlib.util.spec_from_file_location(path.stem, path)
+                if spec is None or spec.loader is None or not path.exists():
+                    raise ImportError(f"no such file: {path}")
+                module = importlib.util.module_from_spec(spec)
+                sys.modules[path.stem] = module
+                spec.loader.exec_module(module)
+            else:
+                importlib.import_module(name)
+        except ImportError as err:
+            raise ConfigError(f"--plugin {name}: cannot import ({err})") from None
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    load_plugins(args.plugin)
     config = load_config(args.preset, args.overrides)
     simulation = Simulation(config)
     record = _run_with_progress(simulation, quiet=args.quiet)

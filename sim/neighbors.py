@@ -113,116 +113,203 @@ def _tree(
 
 
 CANDIDATES = 32
-"""Candidates kept per agent between two rebuilds of the neighbour lists."""
+"""Candidates kept per agent between two rebuilds of the candidate lists."""
 
 
 class NeighbourFinder:
-    """Exact neighbour sets at every step, reusing candidate lists between steps.
+    """Exact neighbour sets at every step, with work only where a set may have changed.
 
-    Every agent keeps its ``CANDIDATES`` nearest agents (from a k-d tree) as candidates; each
-    step computes exact distances to the candidates only and selects from them. This stays
-    exact while, for every agent, no other agent can have come closer than its current
-    selection threshold: a non-candidate was at least ``far_i`` away at the rebuild, and no pair
-    closes faster than twice the largest speed. Agents whose guarantee fails get new candidates
-    from a fresh tree. The result equals :func:`select_neighbours` (a test checks it).
+    Two bounds make this exact. Let D be the largest change of any pair distance since a given
+    moment (twice the largest speed times the time elapsed, accumulated by :meth:`advance`).
+
+    - Candidates: each agent keeps its ``candidates`` nearest agents from a k-d tree; every
+      other agent was at least ``far_i`` away then, so it is still at least ``far_i - D``.
+    - Selection: when agent i's set is selected from its candidates, its farthest member is
+      at ``a_i`` and its nearest non-member at ``b_i`` (``far_i - D`` counting the
+      non-candidates). The set cannot change while D since then stays below a margin:
+      ``(b_i - a_i)/2`` and ``r - a_i`` when the cap nn is reached, ``r - a_i`` and
+      ``b_i - r`` when fewer than nn agents are within r.
+
+    Each step only agents whose margin ran out are selected again (from their candidates, or
+    from a new tree when those no longer suffice), and the members' current distances are
+    computed. The sets equal :func:`select_neighbours` at every step (a test checks it); rows
+    are nearest-first as of the agent's last selection.
 
     Args:
         r, max_neig: the neighbour rule (see :func:`select_neighbours`).
-        candidates: candidate list length (>= max_neig).
+        candidates: candidate list length.
     """
 
     def __init__(self, r: float | None, max_neig: int | None, *, candidates: int = CANDIDATES):
         self.r = r
         self.max_neig = max_neig
         self.candidates = candidates
-        self._cand: npt.NDArray[np.int64] | None = None
-        self._far = np.zeros(0)
-        self._drift_at_build = np.zeros(0)
+        self._n = -1
         self._drift = 0.0
         self.rebuilds = 0
+        self.reselected = 0
 
     def set_rule(self, r: float | None, max_neig: int | None) -> None:
-        """Change the rule (live parameter change); candidates are rebuilt at the next call."""
+        """Change the rule (a live parameter change); everything is selected anew."""
         if (r, max_neig) != (self.r, self.max_neig):
             self.r, self.max_neig = r, max_neig
-            self._cand = None
+            self._n = -1
 
     def advance(self, max_speed: float, dt: float) -> None:
         """Account for one step in which no agent moved faster than ``max_speed`` [m/s]."""
-        self._drift += 2.0 * max_speed * dt * (1.0 + 1e-12) + 1e-12
+        self._drift += 2.0 * max_speed * dt * (1.0 + 1e-9) + 1e-12
 
     def __call__(self, pos: npt.NDArray[np.float64]) -> Neighbours:
         """The neighbour sets at positions ``pos`` (N, 3)."""
         n = pos.shape[0]
-        k = n - 1 if self.max_neig is None else min(self.max_neig, n - 1)
-        if k <= 0 or self.max_neig is None or self.candidates >= n - 1:
+        if self.max_neig is None or n <= 1:
             return select_neighbours(pos, self.r, self.max_neig)
         radius = np.inf if self.r is None else float(self.r)
-        if self._cand is None or self._cand.shape[0] != n:
-            self._rebuild(pos, np.arange(n))
-        assert self._cand is not None
-        idx, dist, count, threshold = _select_from_candidates(pos, self._cand, k, radius)
-        bad = np.nonzero(threshold >= self._far - (self._drift - self._drift_at_build))[0]
-        if bad.size:
-            self._rebuild(pos, bad)
-            idx, dist, count, threshold = _select_from_candidates(pos, self._cand, k, radius)
-        return Neighbours(idx, dist, count)
+        if self._n != n:
+            self._start(pos)
+        expired = np.nonzero(self._drift - self._drift_at_select >= self._margin)[0]
+        if expired.size:
+            self._reselect(pos, expired, radius)
+        dist = _member_distances(pos, self._idx, self._count)
+        return Neighbours(self._idx, dist, self._count)
 
-    def _rebuild(self, pos: npt.NDArray[np.float64], agents: npt.NDArray[np.intp]) -> None:
+    def _start(self, pos: npt.NDArray[np.float64]) -> None:
         n = pos.shape[0]
-        if self._cand is None or self._cand.shape[0] != n:
-            self._cand = np.zeros((n, self.candidates), np.int64)
-            self._far = np.zeros(n)
-            self._drift_at_build = np.zeros(n)
-        tree = cKDTree(pos)
-        dist, idx = tree.query(pos[agents], k=self.candidates + 2)
-        # drop each agent itself; keep the nearest `candidates` others, sorted by index
-        own = idx == agents[:, None]
-        order = np.argsort(own, axis=1, kind="stable")[:, : self.candidates + 1]
+        self._n = n
+        self._k = min(self.max_neig or 0, n - 1)
+        self._m = min(self.candidates, n - 1)
+        self._idx = np.full((n, self._k), -1, np.int64)
+        self._count = np.zeros(n, np.int64)
+        self._margin = np.full(n, -1.0)  # everything expired
+        self._drift_at_select = np.zeros(n)
+        self._cand = np.zeros((n, self._m), np.int64)
+        self._far = np.zeros(n)
+        self._drift_at_cand = np.zeros(n)
+        self._rebuild(pos)
+
+    def _rebuild(
+        self, pos: npt.NDArray[np.float64], rows: npt.NDArray[np.int64] | None = None
+    ) -> None:
+        """New candidate lists (the nearest ``m`` others, by index) for ``rows`` (all: None)."""
+        n, m = pos.shape[0], self._m
+        if m >= n - 1:
+            self._cand = _all_others(n)
+            self._far[:] = np.inf
+            self._drift_at_cand[:] = self._drift
+            self.rebuilds += 1
+            return
+        rows = np.arange(n) if rows is None else rows
+        dist, idx = cKDTree(pos).query(pos[rows], k=m + 2)
+        own = idx == rows[:, None]
+        order = np.argsort(own, axis=1, kind="stable")[:, : m + 1]
         idx = np.take_along_axis(idx, order, axis=1)
         dist = np.take_along_axis(dist, order, axis=1)
-        self._cand[agents] = np.sort(idx[:, : self.candidates], axis=1)
-        self._far[agents] = dist[:, self.candidates]  # nearest agent left out
-        self._drift_at_build[agents] = self._drift
+        self._cand[rows] = np.sort(idx[:, :m], axis=1)
+        self._far[rows] = dist[:, m]  # the nearest agent left out
+        self._drift_at_cand[rows] = self._drift
         self.rebuilds += 1
+
+    def _reselect(
+        self, pos: npt.NDArray[np.float64], rows: npt.NDArray[np.intp], radius: float
+    ) -> None:
+        far = self._far - (self._drift - self._drift_at_cand)
+        rows = rows.astype(np.int64)
+        margin, covered = _select_rows(
+            pos, self._cand, rows, far, self._k, radius, self._idx, self._count
+        )
+        if not covered.all():  # candidate lists no longer suffice: new ones for those rows
+            stale = rows[~covered]
+            self._rebuild(pos, stale)
+            far = self._far - (self._drift - self._drift_at_cand)
+            margin[~covered], _ = _select_rows(
+                pos, self._cand, stale, far, self._k, radius, self._idx, self._count
+            )
+        self._margin[rows] = margin
+        self._drift_at_select[rows] = self._drift
+        self.reselected += len(rows)
+
+
+def _all_others(n: int) -> npt.NDArray[np.int64]:
+    """(n, n - 1) every other agent's index, in index order."""
+    grid = np.broadcast_to(np.arange(n - 1), (n, n - 1))
+    return (grid + (grid >= np.arange(n)[:, None])).astype(np.int64)
 
 
 @numba.njit(cache=True)
-def _select_from_candidates(
-    pos: npt.NDArray[np.float64], cand: npt.NDArray[np.int64], k: int, radius: float
-) -> tuple[
-    npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.float64]
-]:
-    """The k nearest candidates within ``radius`` (strict), ties by index, and each agent's
-    threshold: the k-th distance if k were found, else the radius."""
-    n, m = cand.shape
-    idx = np.full((n, k), -1, np.int64)
-    dist = np.full((n, k), np.inf)
-    count = np.zeros(n, np.int64)
-    threshold = np.empty(n)
-    for i in range(n):
+def _select_rows(
+    pos: npt.NDArray[np.float64],
+    cand: npt.NDArray[np.int64],
+    rows: npt.NDArray[np.int64],
+    far: npt.NDArray[np.float64],
+    k: int,
+    radius: float,
+    idx: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """Select the sets of ``rows`` from their candidates, in place.
+
+    A row's set is its k nearest candidates within ``radius`` (strict), ties by index
+    (candidates come in index order). Returns per row the margin, the drift the set can
+    absorb (see NeighbourFinder; <= 0 means select again next step), and whether the
+    candidates guarantee the set (no non-candidate, at least ``far`` away, can be a member).
+    """
+    m = cand.shape[1]
+    margins = np.empty(rows.shape[0])
+    covered = np.empty(rows.shape[0], np.bool_)
+    best_d = np.empty(k)
+    best_j = np.empty(k, np.int64)
+    for t in range(rows.shape[0]):
+        i = rows[t]
         c = 0
+        nearest_out = far[i]  # nearest non-member distance found so far
         for q in range(m):
             j = cand[i, q]
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
             dz = pos[j, 2] - pos[i, 2]
             d = np.sqrt(dx * dx + dy * dy + dz * dz)
-            if d == 0.0 or not d < radius:
+            if d == 0.0:  # coincident: not a neighbour now, may become one next step
+                nearest_out = 0.0
                 continue
-            if c == k and d >= dist[i, k - 1]:
+            if not d < radius or (c == k and d >= best_d[k - 1]):
+                nearest_out = min(nearest_out, d)
                 continue
-            # insertion keeping (distance, index) order; candidates come in index order
+            if c == k:
+                nearest_out = min(nearest_out, best_d[k - 1])
             p = c if c < k else k - 1
-            while p > 0 and dist[i, p - 1] > d:
-                if p < k:
-                    dist[i, p] = dist[i, p - 1]
-                    idx[i, p] = idx[i, p - 1]
+            while p > 0 and best_d[p - 1] > d:
+                best_d[p] = best_d[p - 1]
+                best_j[p] = best_j[p - 1]
                 p -= 1
-            dist[i, p] = d
-            idx[i, p] = j
+            best_d[p] = d
+            best_j[p] = j
             if c < k:
                 c += 1
+        for p in range(k):
+            idx[i, p] = best_j[p] if p < c else -1
         count[i] = c
-        threshold[i] = dist[i, k - 1] if c == k else radius
-    return idx, dist, count, threshold
+        farthest = best_d[c - 1] if c > 0 else 0.0
+        if c == k:
+            margins[t] = min(0.5 * (nearest_out - farthest), radius - farthest)
+            covered[t] = far[i] > farthest
+        else:
+            margins[t] = min(radius - farthest, nearest_out - radius)
+            covered[t] = far[i] >= radius
+    return margins, covered
+
+
+@numba.njit(cache=True)
+def _member_distances(
+    pos: npt.NDArray[np.float64], idx: npt.NDArray[np.int64], count: npt.NDArray[np.int64]
+) -> npt.NDArray[np.float64]:
+    """(N, k) current distance to each member (inf on padding)."""
+    n, k = idx.shape
+    out = np.full((n, k), np.inf)
+    for i in range(n):
+        for p in range(count[i]):
+            j = idx[i, p]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            dz = pos[j, 2] - pos[i, 2]
+            out[i, p] = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return out
