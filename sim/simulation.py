@@ -55,6 +55,9 @@ class Snapshot:
         colliding: (N,) True for agents in an agent or obstacle collision at the last step.
         metrics: the latest sample of every series (empty before the first sample).
         config: the configuration in force.
+        world: the obstacles (fixed for a run).
+        colours: (N,) colour index 0..15 of each agent.
+        extra: copies of the dynamics-specific state (e.g. attitude of quadcopters).
     """
 
     pos: npt.NDArray[np.float64]
@@ -65,6 +68,9 @@ class Snapshot:
     colliding: npt.NDArray[np.bool_]
     metrics: dict[str, float]
     config: Config
+    world: World
+    colours: npt.NDArray[np.int64]
+    extra: dict[str, npt.NDArray[np.float64]]
 
 
 ProgressFn = Callable[[float, "Simulation"], None]
@@ -280,6 +286,9 @@ class Simulation:
             colliding=self._colliding.copy(),
             metrics=dict(self._last_metrics),
             config=self.config,
+            world=self.world,
+            colours=np.asarray(self.colours, dtype=np.int64),
+            extra={name: value.copy() for name, value in state.extra.items()},
         )
 
     def record(self, *, status: str = "done", wall_seconds: float = 0.0) -> RunRecord:
