@@ -115,12 +115,17 @@ def _tree(
 CANDIDATES = 32
 """Candidates kept per agent between two rebuilds of the candidate lists."""
 
+RENEW_AHEAD = 20.0
+"""When some candidate lists run out, also renew those that would within this many steps."""
+
 
 class NeighbourFinder:
     """Exact neighbour sets at every step, with work only where a set may have changed.
 
     Two bounds make this exact. Let D be the largest change of any pair distance since a given
-    moment (twice the largest speed times the time elapsed, accumulated by :meth:`advance`).
+    moment, accumulated by :meth:`advance` from the agents' displacements: over one step a
+    pair distance changes by at most |d_j - d_i| <= 2 max_i |d_i - mean(d)|, which is small
+    when the swarm migrates together.
 
     - Candidates: each agent keeps its ``candidates`` nearest agents from a k-d tree; every
       other agent was at least ``far_i`` away then, so it is still at least ``far_i - D``.
@@ -146,6 +151,7 @@ class NeighbourFinder:
         self.candidates = candidates
         self._n = -1
         self._drift = 0.0
+        self._last_drift = 0.0
         self.rebuilds = 0
         self.reselected = 0
 
@@ -155,9 +161,12 @@ class NeighbourFinder:
             self.r, self.max_neig = r, max_neig
             self._n = -1
 
-    def advance(self, max_speed: float, dt: float) -> None:
-        """Account for one step in which no agent moved faster than ``max_speed`` [m/s]."""
-        self._drift += 2.0 * max_speed * dt * (1.0 + 1e-9) + 1e-12
+    def advance(self, old_pos: npt.NDArray[np.float64], new_pos: npt.NDArray[np.float64]) -> None:
+        """Account for one step that moved the agents from ``old_pos`` to ``new_pos`` (N, 3)."""
+        disp = new_pos - old_pos
+        disp -= disp.mean(axis=0)
+        largest = float(np.sqrt(np.einsum("ij,ij->i", disp, disp).max())) if len(disp) else 0.0
+        self._drift += 2.0 * largest * (1.0 + 1e-9) + 1e-12
 
     def __call__(self, pos: npt.NDArray[np.float64]) -> Neighbours:
         """The neighbour sets at positions ``pos`` (N, 3)."""
@@ -183,6 +192,7 @@ class NeighbourFinder:
         self._margin = np.full(n, -1.0)  # everything expired
         self._drift_at_select = np.zeros(n)
         self._cand = np.zeros((n, self._m), np.int64)
+        self._mark = np.zeros(n, np.bool_)
         self._far = np.zeros(n)
         self._drift_at_cand = np.zeros(n)
         self._rebuild(pos)
@@ -214,19 +224,23 @@ class NeighbourFinder:
     ) -> None:
         far = self._far - (self._drift - self._drift_at_cand)
         rows = rows.astype(np.int64)
-        margin, covered = _select_rows(
-            pos, self._cand, rows, far, self._k, radius, self._idx, self._count
+        margin, slack = _select_rows(
+            pos, self._cand, rows, far, self._k, radius, self._idx, self._count, self._mark
         )
-        if not covered.all():  # candidate lists no longer suffice: new ones for those rows
-            stale = rows[~covered]
+        if (slack <= 0).any():
+            # candidate lists no longer suffice for some rows: renew those, and the ones
+            # about to run out, so that trees are built rarely
+            soon = slack <= RENEW_AHEAD * max(self._drift - self._last_drift, 1e-9)
+            stale = rows[soon]
             self._rebuild(pos, stale)
             far = self._far - (self._drift - self._drift_at_cand)
-            margin[~covered], _ = _select_rows(
-                pos, self._cand, stale, far, self._k, radius, self._idx, self._count
+            margin[soon], _ = _select_rows(
+                pos, self._cand, stale, far, self._k, radius, self._idx, self._count, self._mark
             )
         self._margin[rows] = margin
         self._drift_at_select[rows] = self._drift
         self.reselected += len(rows)
+        self._last_drift = self._drift
 
 
 def _all_others(n: int) -> npt.NDArray[np.int64]:
@@ -245,57 +259,92 @@ def _select_rows(
     radius: float,
     idx: npt.NDArray[np.int64],
     count: npt.NDArray[np.int64],
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
-    """Select the sets of ``rows`` from their candidates, in place.
+    mark: npt.NDArray[np.bool_],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Check, and where needed select again, the sets of ``rows``, in place.
 
     A row's set is its k nearest candidates within ``radius`` (strict), ties by index
-    (candidates come in index order). Returns per row the margin, the drift the set can
-    absorb (see NeighbourFinder; <= 0 means select again next step), and whether the
-    candidates guarantee the set (no non-candidate, at least ``far`` away, can be a member).
+    (candidates come in index order). A row whose current set is still exactly that set keeps
+    it (its order may then differ from nearest-first); the others are selected anew. Returns
+    per row the margin, the drift the set can absorb (see NeighbourFinder; <= 0 means check
+    again next step), and the slack of its candidates: positive when no non-candidate (at least
+    ``far`` away) can be a member. ``mark`` is an all-False (N,) scratch array.
     """
     m = cand.shape[1]
     margins = np.empty(rows.shape[0])
-    covered = np.empty(rows.shape[0], np.bool_)
+    slack = np.empty(rows.shape[0])
     best_d = np.empty(k)
     best_j = np.empty(k, np.int64)
+    dists = np.empty(m)
     for t in range(rows.shape[0]):
         i = rows[t]
-        c = 0
-        nearest_out = far[i]  # nearest non-member distance found so far
         for q in range(m):
             j = cand[i, q]
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
             dz = pos[j, 2] - pos[i, 2]
-            d = np.sqrt(dx * dx + dy * dy + dz * dz)
-            if d == 0.0:  # coincident: not a neighbour now, may become one next step
+            dists[q] = np.sqrt(dx * dx + dy * dy + dz * dz)
+        # 1. is the current set still the right one?
+        c = count[i]
+        for p in range(c):
+            mark[idx[i, p]] = True
+        found = 0
+        farthest = 0.0
+        nearest_out = far[i]  # for the margin: coincident agents count as 0
+        nearest_rival = far[i]  # for validity: the nearest non-member that could join
+        for q in range(m):
+            d = dists[q]
+            if mark[cand[i, q]]:
+                found += 1
+                farthest = max(farthest, d)
+                if d == 0.0:
+                    farthest = radius  # a member became coincident: invalid
+            elif d == 0.0:
                 nearest_out = 0.0
-                continue
-            if not d < radius or (c == k and d >= best_d[k - 1]):
+            else:
                 nearest_out = min(nearest_out, d)
-                continue
-            if c == k:
-                nearest_out = min(nearest_out, best_d[k - 1])
-            p = c if c < k else k - 1
-            while p > 0 and best_d[p - 1] > d:
-                best_d[p] = best_d[p - 1]
-                best_j[p] = best_j[p - 1]
-                p -= 1
-            best_d[p] = d
-            best_j[p] = j
-            if c < k:
-                c += 1
-        for p in range(k):
-            idx[i, p] = best_j[p] if p < c else -1
-        count[i] = c
-        farthest = best_d[c - 1] if c > 0 else 0.0
+                nearest_rival = min(nearest_rival, d)
+        for p in range(c):
+            mark[idx[i, p]] = False
+        if c == k:
+            valid = found == c and farthest < radius and farthest < nearest_rival
+        else:
+            valid = found == c and farthest < radius and nearest_rival >= radius
+        if not valid:
+            # 2. select anew: insertion keeping (distance, index) order
+            c = 0
+            nearest_out = far[i]
+            for q in range(m):
+                j = cand[i, q]
+                d = dists[q]
+                if d == 0.0:  # coincident: not a neighbour now, may become one next step
+                    nearest_out = 0.0
+                    continue
+                if not d < radius or (c == k and d >= best_d[k - 1]):
+                    nearest_out = min(nearest_out, d)
+                    continue
+                if c == k:
+                    nearest_out = min(nearest_out, best_d[k - 1])
+                p = c if c < k else k - 1
+                while p > 0 and best_d[p - 1] > d:
+                    best_d[p] = best_d[p - 1]
+                    best_j[p] = best_j[p - 1]
+                    p -= 1
+                best_d[p] = d
+                best_j[p] = j
+                if c < k:
+                    c += 1
+            for p in range(k):
+                idx[i, p] = best_j[p] if p < c else -1
+            count[i] = c
+            farthest = best_d[c - 1] if c > 0 else 0.0
         if c == k:
             margins[t] = min(0.5 * (nearest_out - farthest), radius - farthest)
-            covered[t] = far[i] > farthest
+            slack[t] = far[i] - farthest
         else:
             margins[t] = min(radius - farthest, nearest_out - radius)
-            covered[t] = far[i] >= radius
-    return margins, covered
+            slack[t] = far[i] - radius if far[i] >= radius else -1.0
+    return margins, slack
 
 
 @numba.njit(cache=True)
@@ -313,3 +362,37 @@ def _member_distances(
             dz = pos[j, 2] - pos[i, 2]
             out[i, p] = np.sqrt(dx * dx + dy * dy + dz * dz)
     return out
+
+
+def close_pairs(nbrs: Neighbours, threshold: float) -> tuple[int, npt.NDArray[np.bool_]]:
+    """Unordered neighbour pairs closer than ``threshold`` [m], and (N,) agents in one."""
+    return _close_pairs(nbrs.idx, nbrs.dist, nbrs.count, threshold)
+
+
+@numba.njit(cache=True)
+def _close_pairs(
+    idx: npt.NDArray[np.int64],
+    dist: npt.NDArray[np.float64],
+    count: npt.NDArray[np.int64],
+    threshold: float,
+) -> tuple[int, npt.NDArray[np.bool_]]:
+    n = idx.shape[0]
+    flagged = np.zeros(n, np.bool_)
+    pairs = 0
+    for i in range(n):
+        for p in range(count[i]):
+            if not dist[i, p] < threshold:
+                continue
+            j = idx[i, p]
+            flagged[i] = True
+            flagged[j] = True
+            if j > i:
+                pairs += 1
+                continue
+            mutual = False  # j < i: counted from j's side if j lists i as close
+            for q in range(count[j]):
+                if idx[j, q] == i and dist[j, q] < threshold:
+                    mutual = True
+            if not mutual:
+                pairs += 1
+    return pairs, flagged

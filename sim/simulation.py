@@ -28,7 +28,7 @@ from sim.dynamics import get_dynamics
 from sim.initial import initial_positions
 from sim.maps import build_world
 from sim.metrics import METRIC_NAMES, Lambda2Cache, sample_metrics
-from sim.neighbors import NeighbourFinder, Neighbours
+from sim.neighbors import NeighbourFinder, Neighbours, close_pairs
 from sim.record import RunRecord
 from sim.state import SwarmState
 from sim.world import World, surface_distances
@@ -207,12 +207,14 @@ class Simulation:
         self._check_finite(command, state)
         self._prev_vel = state.vel
         self.state = self._dynamics.step(state, command, cfg.sim.dt, cfg)
-        vel = self.state.vel
-        self._finder.advance(float(np.sqrt(np.einsum("ij,ij->i", vel, vel).max())), cfg.sim.dt)
+        self._finder.advance(state.pos, self.state.pos)
         if self.state.step % cfg.sim.steps_per_sample == 0:
             self._sample()
 
     def _check_finite(self, command: npt.NDArray[np.float64], state: SwarmState) -> None:
+        top = float(np.einsum("ij,ij->i", command, command).max())
+        if np.isfinite(top) and top <= RUNAWAY_SPEED**2:
+            return
         speed = np.sqrt(np.einsum("ij,ij->i", command, command))
         bad = ~np.isfinite(speed) | (speed > RUNAWAY_SPEED)
         if bad.any():
@@ -224,16 +226,12 @@ class Simulation:
             )
 
     def _count_collisions(self, pos: npt.NDArray[np.float64], nbrs: Neighbours) -> None:
-        """Per-step counters of spec §6.7 (pairs closer than 2 r_coll, obstacle within r_coll)."""
-        threshold = 2.0 * self.config.swarm.r_coll
-        close = nbrs.dist < threshold
-        colliding = close.any(axis=1)
-        if colliding.any():
-            i, j = np.nonzero(close)
-            pairs = np.unique(np.sort(np.stack([i, nbrs.idx[i, j]], axis=1), axis=1), axis=0)
-            self.totals["agent_collision_steps"] += len(pairs)
-        if nbrs.dist.shape[1]:
-            nearest = float(nbrs.dist[:, 0].min())
+        """Per-step counters of spec §6.7: neighbour pairs closer than 2 r_coll, agents within
+        r_coll of an obstacle surface; and the nearest distances ever seen."""
+        pairs, colliding = close_pairs(nbrs, 2.0 * self.config.swarm.r_coll)
+        self.totals["agent_collision_steps"] += pairs
+        if nbrs.dist.size:
+            nearest = float(nbrs.dist.min())
             self.totals["min_agent_distance"] = min(self.totals["min_agent_distance"], nearest)
         if self.world.n_obstacles:
             surface = surface_distances(self.world, pos)

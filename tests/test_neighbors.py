@@ -71,8 +71,9 @@ def test_candidate_reuse_is_exact_along_a_random_flight(r, nn):
         np.testing.assert_array_equal(got.count, want.count)
         assert [set(row) for row in got.idx] == [set(row) for row in want.idx]
         np.testing.assert_allclose(np.sort(got.dist, axis=1), want.dist, rtol=1e-12)
-        pos = pos + dt * vel
-        finder.advance(float(np.linalg.norm(vel, axis=1).max()), dt)
+        new = pos + dt * (vel + [5.0, 0, 0])  # a common drift: relative motion matters
+        finder.advance(pos, new)
+        pos = new
     assert finder.rebuilds >= 2  # candidate lists were rebuilt along the way
 
 
@@ -90,6 +91,7 @@ def test_finder_handles_coincident_agents_that_separate():
         got = finder(pos)
         want = select_neighbours(pos, 150.0, 1)
         assert [set(r) for r in got.idx] == [set(r) for r in want.idx], step
-        pos = pos.copy()
-        pos[1, 0] += 2.0  # agent 1 leaves agent 0 at 2 m/s (dt = 1)
-        finder.advance(2.0, 1.0)
+        new = pos.copy()
+        new[1, 0] += 2.0  # agent 1 leaves agent 0
+        finder.advance(pos, new)
+        pos = new

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -48,14 +50,37 @@ def saturate(
     Speed: a command faster than max_v is scaled to max_v. Acceleration: with
     a = (cmd - v)/dt, if |a| > max_a then cmd = v + dt max_a a/|a|. The acceleration cap runs
     last; it moves v toward the capped command, so the result exceeds max_v only if v did.
+    ``None`` disables a cap. Returns a new array.
     """
-    out = cmd
-    if max_v is not None:
-        speed = np.linalg.norm(out, axis=1, keepdims=True)
-        out = np.where(speed > max_v, out * (max_v / np.where(speed > 0, speed, 1.0)), out)
-    if max_a is not None:
-        acc = (out - vel) / dt
-        norm = np.linalg.norm(acc, axis=1, keepdims=True)
-        capped = vel + dt * max_a * acc / np.where(norm > 0, norm, 1.0)
-        out = np.where(norm > max_a, capped, out)
+    out = np.array(cmd, dtype=np.float64, order="C")
+    _saturate_inplace(
+        out,
+        np.ascontiguousarray(vel, dtype=np.float64),
+        np.inf if max_v is None else float(max_v),
+        np.inf if max_a is None else float(max_a),
+        float(dt),
+    )
     return out
+
+
+@numba.njit(cache=True)
+def _saturate_inplace(
+    cmd: npt.NDArray[np.float64],
+    vel: npt.NDArray[np.float64],
+    max_v: float,
+    max_a: float,
+    dt: float,
+) -> None:
+    for i in range(cmd.shape[0]):
+        speed = math.sqrt(cmd[i, 0] ** 2 + cmd[i, 1] ** 2 + cmd[i, 2] ** 2)
+        if speed > max_v:
+            for q in range(3):
+                cmd[i, q] *= max_v / speed
+        ax = (cmd[i, 0] - vel[i, 0]) / dt
+        ay = (cmd[i, 1] - vel[i, 1]) / dt
+        az = (cmd[i, 2] - vel[i, 2]) / dt
+        norm = math.sqrt(ax * ax + ay * ay + az * az)
+        if norm > max_a:
+            cmd[i, 0] = vel[i, 0] + dt * max_a * ax / norm
+            cmd[i, 1] = vel[i, 1] + dt * max_a * ay / norm
+            cmd[i, 2] = vel[i, 2] + dt * max_a * az / norm

@@ -27,7 +27,8 @@ def step_point_mass(
 ) -> SwarmState:
     """One step: velocity := command (N, 3) [m/s]; position += dt velocity."""
     vel = np.array(command, dtype=np.float64)
-    return SwarmState(pos=state.pos + dt * vel, vel=vel, time=state.time + dt, step=state.step + 1)
+    step = state.step + 1
+    return SwarmState(pos=state.pos + dt * vel, vel=vel, time=step * dt, step=step)
 
 
 POINT_MASS = register_dynamics(

@@ -1,0 +1,84 @@
+"""The swarmlab command: run with exports, presets, bench, errors."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from server.cli import main
+from sim.metrics import METRIC_NAMES
+
+
+def test_run_writes_the_three_files(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(
+        [
+            "run",
+            "paper_olfati_saber",
+            "--set",
+            "sim.end_time=1",
+            "--set",
+            "swarm.nb_agents=6",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "olfati_saber / point_mass: 6 agents" in printed and "order" in printed
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["config"]["swarm"]["nb_agents"] == 6 and meta["seed"] == 5
+    assert meta["version"] and meta["status"] == "done" and meta["steps"] == 100
+    with (out / "metrics.csv").open() as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0] == ["time", *METRIC_NAMES]
+    assert len(rows) == 12 and rows[-1][0] == "1.0" and rows[5][0] == "0.4"  # header + 11
+    data = np.load(out / "trajectory.npz")
+    assert data["pos"].shape == (11, 6, 3) and data["vel"].shape == (11, 6, 3)
+    assert data["time"].shape == (11,)
+
+
+def test_bad_override_names_the_field(capsys):
+    assert main(["run", "paper_vasarhelyi", "--set", "swarm.nb_agents=-4"]) == 2
+    err = capsys.readouterr().err
+    assert "swarm.nb_agents" in err
+
+
+def test_unknown_preset_lists_the_known_ones(capsys):
+    assert main(["run", "no_such_preset"]) == 2
+    assert "paper_vasarhelyi" in capsys.readouterr().err
+
+
+def test_presets_listing(capsys):
+    assert main(["presets"]) == 0
+    listing = capsys.readouterr().out
+    assert "paper_olfati_saber" in listing and "classroom" in listing
+    assert main(["presets", "classroom"]) == 0
+    assert json.loads(capsys.readouterr().out)["swarm"]["nb_agents"] == 40
+
+
+def test_bench_json_rows(capsys):
+    assert main(["bench", "--agents", "2,8", "--duration", "0.2", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 4
+    keys = {"algorithm", "dynamics", "agents", "steps", "sim_seconds", "wall_seconds", "rtf"}
+    for row in rows:
+        assert keys <= set(row)
+        assert row["steps"] == 20 and row["rtf"] == pytest.approx(
+            row["wall_seconds"] / row["sim_seconds"]
+        )
+    assert {(r["algorithm"], r["agents"]) for r in rows} == {
+        ("vasarhelyi", 2),
+        ("vasarhelyi", 8),
+        ("olfati_saber", 2),
+        ("olfati_saber", 8),
+    }
+
+
+def test_bench_rejects_bad_options(capsys):
+    assert main(["bench", "--agents", "two"]) == 2
+    assert "--agents" in capsys.readouterr().err
+    assert main(["bench", "--algorithm", "flocky"]) == 2
+    assert "--algorithm" in capsys.readouterr().err
