@@ -100,7 +100,7 @@ def _tree(
     bound = np.nextafter(radius, np.inf) if np.isfinite(radius) else np.inf
     extra = 1
     while True:
-        dist, idx = tree.query(pos, k=k + extra, distance_upper_bound=bound)
+        dist, idx = tree.query(pos, k=k + extra, distance_upper_bound=bound, workers=-1)
         zero = dist == 0
         if zero.sum(axis=1).max() <= extra or extra + k >= pos.shape[0]:
             break
@@ -114,6 +114,12 @@ def _tree(
 
 CANDIDATES = 32
 """Candidates kept per agent between two rebuilds of the candidate lists."""
+
+CHURN_LIMIT = 0.3
+"""Fraction of candidate lists renewed per step (smoothed) above which reuse is paused."""
+
+DIRECT_STEPS = 50
+"""Steps of plain tree queries before candidate lists are tried again."""
 
 RENEW_AHEAD = 20.0
 """When some candidate lists run out, also renew those that would within this many steps."""
@@ -176,11 +182,30 @@ class NeighbourFinder:
         radius = np.inf if self.r is None else float(self.r)
         if self._n != n:
             self._start(pos)
+        if self._direct_steps > 0:
+            return self._direct(pos, radius)
         expired = np.nonzero(self._drift - self._drift_at_select >= self._margin)[0]
         if expired.size:
+            rebuilds = self.rebuilds
             self._reselect(pos, expired, radius)
+            renewed = self._renewed if self.rebuilds > rebuilds else 0
+            self._churn = 0.8 * self._churn + 0.2 * renewed / n
+            if self._churn > CHURN_LIMIT:
+                self._direct_steps = DIRECT_STEPS
         dist = _member_distances(pos, self._idx, self._count)
         return Neighbours(self._idx, dist, self._count)
+
+    def _direct(self, pos: npt.NDArray[np.float64], radius: float) -> Neighbours:
+        """While lists would be renewed every step anyway: a plain tree query of k + 1."""
+        self._direct_steps -= 1
+        nbrs = select_neighbours(pos, self.r, self.max_neig)
+        if self._direct_steps == 0:  # try reusing lists again
+            self._churn = 0.0
+            self._idx[:] = nbrs.idx
+            self._count[:] = nbrs.count
+            self._margin[:] = -1.0
+            self._rebuild(pos)
+        return nbrs
 
     def _start(self, pos: npt.NDArray[np.float64]) -> None:
         n = pos.shape[0]
@@ -195,6 +220,8 @@ class NeighbourFinder:
         self._mark = np.zeros(n, np.bool_)
         self._far = np.zeros(n)
         self._drift_at_cand = np.zeros(n)
+        self._churn = 0.0
+        self._direct_steps = 0
         self._rebuild(pos)
 
     def _rebuild(
@@ -209,7 +236,8 @@ class NeighbourFinder:
             self.rebuilds += 1
             return
         rows = np.arange(n) if rows is None else rows
-        dist, idx = cKDTree(pos).query(pos[rows], k=m + 2)
+        self._renewed = len(rows)
+        dist, idx = cKDTree(pos).query(pos[rows], k=m + 2, workers=-1)
         own = idx == rows[:, None]
         order = np.argsort(own, axis=1, kind="stable")[:, : m + 1]
         idx = np.take_along_axis(idx, order, axis=1)
