@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from sim.config import ConfigError
 from sim.record import RunRecord
 
 
@@ -48,6 +49,44 @@ def write_metrics_csv(record: RunRecord, path: Path) -> None:
 
 def _cell(value: float) -> str:
     return repr(float(value)) if math.isfinite(value) else ""
+
+
+def read_metrics_csv(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The ``time`` column and the series of a metrics.csv (empty cells are NaN)."""
+    with path.open(newline="", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))
+    if not rows or not rows[0] or rows[0][0] != "time":
+        raise ValueError(f"{path.name}: expected a header starting with 'time'")
+    header = rows[0]
+    values = np.array([[float(c) if c else math.nan for c in row] for row in rows[1:]])
+    values = values.reshape(len(rows) - 1, len(header))
+    return values[:, 0], {name: values[:, k] for k, name in enumerate(header) if k}
+
+
+def read_run_folder(folder: Path) -> RunRecord:
+    """A RunRecord from a ``swarmlab run --out`` folder; ConfigError if it is not one."""
+    path = Path(folder).expanduser()
+    try:
+        meta = json.loads((path / "config.json").read_text("utf-8"))
+        with np.load(path / "trajectory.npz") as npz:
+            arrays = {key: npz[key] for key in ("time", "pos", "vel", "colours")}
+        time, series = read_metrics_csv(path / "metrics.csv")
+        totals = {k: (math.inf if v is None else float(v)) for k, v in meta["totals"].items()}
+        return RunRecord(
+            config=meta["config"],
+            time=time,
+            series=series,
+            pos=arrays["pos"],
+            vel=arrays["vel"],
+            colours=arrays["colours"].astype(np.int64),
+            totals=totals,
+            status=str(meta["status"]),
+            steps=int(meta["steps"]),
+            wall_seconds=float(meta["wall_seconds"]),
+            version=str(meta["version"]),
+        )
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ConfigError(f"{path}: not a run folder ({err})") from None
 
 
 def write_run_folder(record: RunRecord, out_dir: Path) -> list[Path]:

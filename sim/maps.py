@@ -25,7 +25,7 @@ import warnings
 import numpy as np
 import numpy.typing as npt
 
-from sim.config import MapParams
+from sim.config import Config, MapParams
 from sim.world import World
 
 FloatArray = npt.NDArray[np.float64]
@@ -259,3 +259,11 @@ def build_world(
     )
     arena = np.asarray(p.arena, dtype=np.float64) if p.arena_enabled else None
     return World(cylinders, heights, spheres, arena)
+
+
+def world_of(config: Config) -> World:
+    """The obstacles of the run described by ``config`` (as its Simulation builds them)."""
+    swarm = config.swarm
+    return build_world(
+        config.map, seed=config.sim.seed, init_corner=swarm.init_corner, init_edge=swarm.init_edge
+    )

@@ -26,7 +26,7 @@ from sim.algorithms import AlgorithmInput, get_algorithm
 from sim.config import Config, ConfigError, apply_overrides, live_keys, validate_config
 from sim.dynamics import get_dynamics
 from sim.initial import initial_positions
-from sim.maps import build_world
+from sim.maps import world_of
 from sim.metrics import METRIC_NAMES, Lambda2Cache, sample_metrics
 from sim.neighbors import NeighbourFinder, Neighbours, close_pairs
 from sim.record import RunRecord
@@ -99,12 +99,7 @@ class Simulation:
             self._pending = None
         self.config = config
         swarm = config.swarm
-        self.world: World = build_world(
-            config.map,
-            seed=config.sim.seed,
-            init_corner=swarm.init_corner,
-            init_edge=swarm.init_edge,
-        )
+        self.world: World = world_of(config)
         pos0, self.colours = initial_positions(swarm, config.sim.seed)
         self._dynamics = get_dynamics(swarm.dynamics)
         self.state: SwarmState = self._dynamics.init(pos0, config)

@@ -82,3 +82,21 @@ def test_bench_rejects_bad_options(capsys):
     assert "--agents" in capsys.readouterr().err
     assert main(["bench", "--algorithm", "flocky"]) == 2
     assert "--algorithm" in capsys.readouterr().err
+
+
+def test_run_folder_reads_back(tmp_path):
+    from server.export import read_run_folder, write_run_folder
+    from sim import Simulation, load_config
+
+    record = Simulation(load_config("swarmlab_default", {"sim.end_time": 1})).run()
+    write_run_folder(record, tmp_path / "r")
+    again = read_run_folder(tmp_path / "r")
+    np.testing.assert_array_equal(again.pos, record.pos)
+    np.testing.assert_array_equal(again.time, record.time)
+    for name, values in record.series.items():
+        np.testing.assert_array_equal(again.series[name], values)
+    assert again.config == record.config and again.totals == record.totals
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "config.json").write_text("{not json")
+    with pytest.raises(Exception, match="not a run folder"):
+        read_run_folder(tmp_path / "bad")
