@@ -10,10 +10,18 @@ a warm-up run before timing.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import os
+import platform
 import time
+from pathlib import Path
 from typing import Any
 
+import numba
+import numpy as np
+
+import sim
 from sim.algorithms import known_algorithms
 from sim.config import ConfigError, load_config
 from sim.dynamics import known_dynamics
@@ -37,6 +45,12 @@ def add_bench_parser(sub: Any) -> None:
     bench.add_argument("--dynamics", default="point_mass", help="a dynamics name or all")
     bench.add_argument("--duration", type=float, default=20.0, help="simulated seconds (20)")
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
+    bench.add_argument(
+        "--plot",
+        type=Path,
+        metavar="PNG",
+        help="also draw the paper's Fig. 8 to PNG and write the rows to the same name .csv",
+    )
     bench.set_defaults(func=run_bench_command)
 
 
@@ -118,4 +132,40 @@ def run_bench_command(args: argparse.Namespace) -> int:
                     )
     if args.json:
         print(json.dumps(rows, indent=1))
+    if args.plot is not None:
+        from server.plots import plot_bench
+
+        machine = machine_description()
+        plot_bench(rows, args.plot, machine=machine)
+        csv_path = args.plot.with_suffix(".csv")
+        write_bench_csv(rows, csv_path, machine=machine)
+        if not args.json:
+            print(f"wrote {args.plot} and {csv_path}")
     return 0
+
+
+def machine_description() -> str:
+    """CPU model, cores, Python, numpy and numba versions, in one line."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as handle:
+            names = [
+                line.split(":", 1)[1].strip() for line in handle if line.startswith("model name")
+            ]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    return (
+        f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"numpy {np.__version__}, numba {numba.__version__}, swarmlab {sim.__version__}"
+    )
+
+
+def write_bench_csv(rows: list[dict[str, Any]], path: Path, *, machine: str) -> None:
+    """The benchmark rows as CSV, the machine in a leading comment line."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as handle:
+        handle.write(f"# {machine}\n")
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)

@@ -73,6 +73,26 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.set_defaults(func=_cmd_run)
 
+    plot = sub.add_parser("plot", help="SwarmLab's offline analysis plots of a run")
+    plot.add_argument("run", help="a run folder (swarmlab run --out), or a preset/TOML to run")
+    plot.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="overrides when RUN is a preset",
+    )
+    plot.add_argument("--out", type=Path, default=Path("plots"), help="folder for the PNGs")
+    plot.add_argument("--json", action="store_true", help="also write analysis.json")
+    plot.set_defaults(func=_cmd_plot)
+
+    compare = sub.add_parser("compare", help="the paper's Fig. 7 for two runs")
+    compare.add_argument("first", help="run folder, or preset/TOML to run")
+    compare.add_argument("second", help="run folder, or preset/TOML to run")
+    compare.add_argument("--out", type=Path, default=Path("comparison.png"), help="PNG file")
+    compare.set_defaults(func=_cmd_compare)
+
     presets = sub.add_parser("presets", help="list the presets, or print one")
     presets.add_argument("name", nargs="?", help="print this preset's TOML-resolved values")
     presets.set_defaults(func=_cmd_presets)
@@ -80,6 +100,7 @@ def _parser() -> argparse.ArgumentParser:
     from server.bench import add_bench_parser
 
     add_bench_parser(sub)
+    importlib.import_module("server.serve").add_serve_parser(sub)
     return parser
 
 
@@ -133,6 +154,37 @@ def _run_with_progress(simulation: Simulation, *, quiet: bool) -> RunRecord:
             bar.set_postfix_str(f"t={sim_.state.time:.1f}s", refresh=False)
 
         return simulation.run(progress=progress)
+
+
+def resolve_run(source: str, overrides: Sequence[str] = (), *, quiet: bool = False) -> RunRecord:
+    """A finished run from a run folder, or by running a preset or TOML file first."""
+    path = Path(source)
+    if path.is_dir():
+        from server.export import read_run_folder
+
+        return read_run_folder(path)
+    return _run_with_progress(Simulation(load_config(source, overrides)), quiet=quiet)
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from server.plots import analysis_data, plot_analysis
+
+    record = resolve_run(args.run, args.overrides)
+    for path in plot_analysis(record, args.out):
+        print(f"wrote {path}")
+    if args.json:
+        path = args.out / "analysis.json"
+        path.write_text(json.dumps(analysis_data(record)), encoding="utf-8")
+        print(f"wrote {path}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from server.plots import plot_comparison
+
+    first, second = resolve_run(args.first), resolve_run(args.second)
+    print(f"wrote {plot_comparison(first, second, args.out)}")
+    return 0
 
 
 def _print_summary(record: RunRecord) -> None:

@@ -36,3 +36,22 @@ def test_olfati_saber_tracks_the_reference_speed(runs):
 
 def test_olfati_saber_order_is_higher_at_the_end_in_free_space(runs):
     assert runs["olfati_saber"].series["order"][-1] > runs["vasarhelyi"].series["order"][-1]
+
+
+def window(record, name, start, end):
+    keep = (record.time >= start) & (record.time <= end)
+    return np.nanmean(record.series[name][keep])
+
+
+def test_vasarhelyi_keeps_the_reference_distance_better(runs):
+    gap = {n: abs(np.nanmean(r.series["dist_nbr_mean"]) - 25.0) for n, r in runs.items()}
+    assert gap["vasarhelyi"] < gap["olfati_saber"]
+
+
+def test_vasarhelyi_slows_down_among_the_obstacles(runs):
+    assert window(runs["vasarhelyi"], "speed_mean", 5, 60) < 0.75 * 6.0
+
+
+def test_olfati_saber_order_is_lower_among_the_obstacles(runs):
+    among = {n: window(r, "order", 5, 60) for n, r in runs.items()}
+    assert among["olfati_saber"] < among["vasarhelyi"]
