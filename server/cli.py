@@ -98,8 +98,10 @@ def _parser() -> argparse.ArgumentParser:
     presets.set_defaults(func=_cmd_presets)
 
     from server.bench import add_bench_parser
+    from server.reproduce import add_reproduce_parser
 
     add_bench_parser(sub)
+    add_reproduce_parser(sub)
     importlib.import_module("server.serve").add_serve_parser(sub)
     return parser
 
