@@ -5,8 +5,9 @@ A :class:`Config` is built from defaults (spec §20), then a preset TOML file, t
 
 Sections (``Config`` fields): ``sim`` (time), ``swarm`` (agents, neighbours, migration,
 initial cube), ``vasarhelyi`` and ``olfati_saber`` (algorithm gains), ``map`` (obstacles),
-``quirks`` (how SwarmLab's known quirks, spec §22, are treated), ``plugins`` (parameters of
-algorithms registered outside this package).
+``quadcopter`` (quadcopter body, autopilot and battery), ``quirks`` (how SwarmLab's known
+quirks, spec §22, are treated), ``plugins`` (parameters of algorithms registered outside this
+package).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pydantic import BaseModel, Field, ValidationError, field_validator, model_v
 from sim._params import FrozenModel, is_live, param
 from sim.algorithms.olfati_saber import OlfatiSaberParams
 from sim.algorithms.vasarhelyi import VasarhelyiParams
+from sim.quadcopter.params import QuadcopterParams
 
 Vector3 = tuple[float, float, float]
 
@@ -254,6 +256,7 @@ class Config(FrozenModel):
     vasarhelyi: VasarhelyiParams = VasarhelyiParams()
     olfati_saber: OlfatiSaberParams = OlfatiSaberParams()
     map: MapParams = MapParams()
+    quadcopter: QuadcopterParams = QuadcopterParams()
     quirks: QuirkParams = QuirkParams()
     plugins: dict[str, dict[str, Any]] = Field(
         default_factory=dict,

@@ -1,0 +1,280 @@
+"""The GUI panels: Simulation on top, then tabs Swarm, Algorithm, View, Plots, Replay, Drone.
+
+Panels follow SwarmLab's GUIs (spec §18): the swarm GUI's controls (Swarm tab), every gain of
+both algorithms (Algorithm tab), and the drone GUI (Drone tab), whose guidance, path and wind
+choices have no engine behind them yet and are shown disabled. The GUI is shared: every browser
+sees and edits the same controls.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import viser
+
+from server.viewer.colours import COLOUR_MODES
+from server.viewer.controls import ControlSet
+from server.viewer.plots import DroneInspector, Plots
+from sim.algorithms.olfati_saber import OlfatiSaberParams
+from sim.algorithms.vasarhelyi import VasarhelyiParams
+from sim.config import MapParams, QuirkParams, SimParams, SwarmParams
+
+if TYPE_CHECKING:
+    from server.viewer.viewer import Viewer
+
+SPEEDS: dict[str, float] = {
+    "0.1x": 0.1,
+    "0.25x": 0.25,
+    "0.5x": 0.5,
+    "1x (real time)": 1.0,
+    "2x": 2.0,
+    "5x": 5.0,
+    "10x": 10.0,
+    "100x": 100.0,
+    "as fast as possible": math.inf,
+}
+
+SWARM_LIVE = (
+    "algorithm",
+    "mode",
+    "d_ref",
+    "v_ref",
+    "r",
+    "max_neig",
+    "max_v",
+    "max_a",
+    "r_coll",
+    "c_r",
+)
+SWARM_RESTART = ("dynamics", "nb_agents")
+MAP_RESTART = (
+    "enabled",
+    "generator",
+    "density",
+    "radius_min",
+    "radius_max",
+    "spheres_enabled",
+    "arena_enabled",
+)
+SIM_RESTART = ("end_time", "seed")
+
+
+@dataclass
+class Gui:
+    """The handles the viewer updates."""
+
+    controls: ControlSet
+    status: viser.GuiMarkdownHandle
+    pending: viser.GuiMarkdownHandle
+    play: viser.GuiButtonHandle
+    pause: viser.GuiButtonHandle
+    speed: viser.GuiDropdownHandle[str]
+    selected: viser.GuiNumberHandle[int]
+    plots: Plots
+    inspector: DroneInspector
+    replay_status: viser.GuiMarkdownHandle
+    scrubber: viser.GuiSliderHandle[float]
+    replay_play: viser.GuiCheckboxHandle
+
+
+def orientation_to_u_ref(degrees: float) -> tuple[float, float, float]:
+    """SwarmLab's orientation knob (180 = north): u_ref = (-cos o, -sin o, 0), NED."""
+    o = math.radians(degrees)
+    return (-math.cos(o), -math.sin(o), 0.0)
+
+
+def u_ref_to_orientation(u_ref: Any) -> float:
+    """The knob angle [deg] of a NED migration direction (its horizontal part)."""
+    return float(np.degrees(np.arctan2(-u_ref[1], -u_ref[0])) % 360.0)
+
+
+def build_gui(viewer: Viewer) -> Gui:
+    """Add every panel to ``viewer.server`` and wire it to ``viewer``."""
+    server = viewer.server
+    gui = server.gui
+    gui.configure_theme(
+        titlebar_content=None,
+        control_width="medium",
+        show_share_button=False,
+    )
+    controls = ControlSet(gui, viewer.session, viewer.notify)
+    with gui.add_folder("Simulation"):
+        play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
+        pause = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
+        step = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT, hint="One step of dt")
+        reset = gui.add_button("Reset", icon=viser.Icon.REFRESH, hint="Start over from t = 0")
+        speed = gui.add_dropdown("Speed", list(SPEEDS), initial_value=_speed_label(viewer))
+        status = gui.add_markdown("")
+    play.on_click(lambda _: viewer.session.play())
+    pause.on_click(lambda _: viewer.session.pause())
+    step.on_click(lambda _: viewer.session.step(1))
+    reset.on_click(lambda _: viewer.session.reset())
+    speed.on_update(lambda _: viewer.session.set_speed(SPEEDS[speed.value]))
+
+    tabs = gui.add_tab_group()
+    with tabs.add_tab("Swarm", viser.Icon.USERS):
+        gui.add_markdown("⟳ marks a setting applied by **Apply and restart**.")
+        for name in SWARM_RESTART:
+            controls.add_field(f"swarm.{name}", SwarmParams, name, SwarmParams.model_fields[name])
+        for name in SWARM_LIVE:
+            controls.add_field(f"swarm.{name}", SwarmParams, name, SwarmParams.model_fields[name])
+        knob = gui.add_slider(
+            "Orientation [deg]",
+            min=0.0,
+            max=360.0,
+            step=1.0,
+            initial_value=u_ref_to_orientation(viewer.session.config.swarm.u_ref),
+            marks=((0, "S"), (90, "W"), (180, "N"), (270, "E"), (360, "S")),
+            hint="Migration direction, SwarmLab's knob: 180 = north, 270 = east",
+        )
+        controls.add_derived(
+            "swarm.u_ref", knob, orientation_to_u_ref, u_ref_to_orientation, live=True
+        )
+        with gui.add_folder("Map and run ⟳"):
+            for name in MAP_RESTART:
+                controls.add_field(f"map.{name}", MapParams, name, MapParams.model_fields[name])
+            for name in SIM_RESTART:
+                controls.add_field(f"sim.{name}", SimParams, name, SimParams.model_fields[name])
+        pending = gui.add_markdown("")
+        restart = gui.add_button("Apply and restart", icon=viser.Icon.PLAYER_SKIP_FORWARD)
+    restart.on_click(lambda event: viewer.apply_restart(event.client))
+
+    with tabs.add_tab("Algorithm", viser.Icon.ADJUSTMENTS):
+        gui.add_markdown("Changes apply at once to the running simulation.")
+        with gui.add_folder("Vasarhelyi"):
+            controls.add_model("vasarhelyi", VasarhelyiParams)
+        with gui.add_folder("Olfati-Saber"):
+            controls.add_model("olfati_saber", OlfatiSaberParams)
+        with gui.add_folder("Quirks (spec §22)", expand_by_default=False):
+            controls.add_model("quirks", QuirkParams)
+
+    selected = _add_view_tab(tabs, viewer)
+    with tabs.add_tab("Plots", viser.Icon.CHART_LINE):
+        plots = Plots(gui)
+        inspector = DroneInspector(gui)
+    replay_status, scrubber, replay_play = _add_replay_tab(tabs, viewer)
+    _add_drone_tab(tabs, viewer)
+    return Gui(
+        controls,
+        status,
+        pending,
+        play,
+        pause,
+        speed,
+        selected,
+        plots,
+        inspector,
+        replay_status,
+        scrubber,
+        replay_play,
+    )
+
+
+def _speed_label(viewer: Viewer) -> str:
+    value = viewer.session.status()["speed"]
+    return next((k for k, v in SPEEDS.items() if v == value), "1x (real time)")
+
+
+def _add_view_tab(tabs: viser.GuiTabGroupHandle, viewer: Viewer) -> viser.GuiNumberHandle[int]:
+    gui = viewer.server.gui
+    opts = viewer.options
+    with tabs.add_tab("View", viser.Icon.EYE):
+        mode = gui.add_dropdown("Colours", list(COLOUR_MODES), initial_value=opts.colour_mode)
+        red = gui.add_checkbox("Collisions in red", opts.collisions_red)
+        trails = gui.add_checkbox("Trails", opts.trails)
+        length = gui.add_slider(
+            "Trail length [s]", min=1.0, max=60.0, step=1.0, initial_value=opts.trail_length
+        )
+        links = gui.add_checkbox("Neighbour links", opts.links)
+        migration = gui.add_checkbox("Migration arrow", opts.migration)
+        follow = gui.add_checkbox("Follow the swarm", opts.follow)
+        size = gui.add_slider(
+            "Drone size [m]",
+            min=0.2,
+            max=10.0,
+            step=0.1,
+            initial_value=opts.marker_size,
+            hint="Drawn size; drones are oversized to be seen, as in SwarmLab",
+        )
+        selected = gui.add_number(
+            "Selected drone",
+            0,
+            min=0,
+            step=1,
+            hint="Highlighted in the scene; its state is in the Plots tab",
+        )
+    bindings: list[tuple[Any, str]] = [
+        (mode, "colour_mode"),
+        (red, "collisions_red"),
+        (trails, "trails"),
+        (length, "trail_length"),
+        (links, "links"),
+        (migration, "migration"),
+        (follow, "follow"),
+        (size, "marker_size"),
+    ]
+    for handle, attr in bindings:
+        handle.on_update(lambda _, h=handle, a=attr: setattr(opts, a, h.value))
+    selected.on_update(lambda _: viewer.select(int(selected.value)))
+    return selected
+
+
+def _add_replay_tab(
+    tabs: viser.GuiTabGroupHandle, viewer: Viewer
+) -> tuple[viser.GuiMarkdownHandle, viser.GuiSliderHandle[float], viser.GuiCheckboxHandle]:
+    gui = viewer.server.gui
+    has_store = viewer.store is not None
+    with tabs.add_tab("Replay", viser.Icon.PLAYER_PLAY):
+        status = gui.add_markdown("Showing the live simulation.")
+        folder = gui.add_text("Run folder", "", hint="A `swarmlab run --out` folder")
+        open_folder = gui.add_button("Open folder")
+        run_id = gui.add_text("Run id", "", disabled=not has_store, hint="A run of the run store")
+        open_run = gui.add_button("Open run", disabled=not has_store)
+        save = gui.add_button("Save live run to the store", disabled=not has_store)
+        if not has_store:
+            gui.add_markdown("*No run store is attached to this viewer.*")
+        scrubber = gui.add_slider(
+            "Replay time [s]", min=0.0, max=1.0, step=0.1, initial_value=0.0, disabled=True
+        )
+        playing = gui.add_checkbox("Replay playing", True)
+        rate = gui.add_dropdown(
+            "Replay speed", ["0.5x", "1x", "2x", "5x", "10x"], initial_value="1x"
+        )
+        live = gui.add_button("Back to live")
+        export_viser = gui.add_button(
+            "Export .viser recording", hint="The replay, or the live run so far"
+        )
+        export_html = gui.add_button("Export standalone HTML")
+    open_folder.on_click(lambda e: viewer.open_folder(folder.value, e.client))
+    open_run.on_click(lambda e: viewer.open_run(run_id.value, e.client))
+    save.on_click(lambda e: viewer.save_live_run(e.client))
+    scrubber.on_update(lambda _: viewer.seek(float(scrubber.value)))
+    playing.on_update(lambda _: setattr(viewer, "replay_playing", playing.value))
+    rate.on_update(lambda _: setattr(viewer, "replay_rate", float(rate.value[:-1])))
+    live.on_click(lambda _: viewer.close_replay())
+    export_viser.on_click(lambda e: viewer.download(e.client, "viser"))
+    export_html.on_click(lambda e: viewer.download(e.client, "html"))
+    return status, scrubber, playing
+
+
+def _add_drone_tab(tabs: viser.GuiTabGroupHandle, viewer: Viewer) -> None:
+    gui = viewer.server.gui
+    with tabs.add_tab("Drone", viser.Icon.DRONE):
+        gui.add_markdown(
+            "SwarmLab's single-drone GUI (spec §18.2). The drone type is the Swarm tab's "
+            "**dynamics**; the engine has no guidance, path planning, wind or gusts yet, so "
+            "these controls are shown disabled."
+        )
+        gui.add_dropdown(
+            "Guidance",
+            ["Controller", "Path follower", "Path manager", "Path planner"],
+            disabled=True,
+        )
+        gui.add_dropdown(
+            "Path type", ["Fillet", "Dubins", "StraightRRT"], initial_value="Dubins", disabled=True
+        )
+        gui.add_slider("Wind [%]", min=0, max=100, step=1, initial_value=0, disabled=True)
+        gui.add_slider("Gusts [%]", min=0, max=100, step=1, initial_value=0, disabled=True)

@@ -1,0 +1,148 @@
+"""What the viewer draws: frames from the live session or from a stored run (a replay).
+
+A :class:`Frame` is one instant of a swarm in the engine's NED frame. A :class:`Replay` holds a
+finished run (a ``swarmlab run --out`` folder or a :class:`~sim.record.RunRecord`) and rebuilds
+frames from its samples, recomputing neighbours and collisions with the engine's own rules.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from server.export import read_run_folder
+from server.viewer.frames import euler_to_quaternion
+from sim.config import Config, ConfigError, validate_config
+from sim.maps import world_of
+from sim.neighbors import select_neighbours
+from sim.record import RunRecord
+from sim.simulation import Snapshot
+from sim.world import World, surface_distances
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class RunStore(Protocol):
+    """The run store the viewer reads from and saves to."""
+
+    def load_record(self, run_id: str) -> RunRecord:
+        """The record of run ``run_id``; raises KeyError when there is none."""
+        ...
+
+    def save_record(self, record: RunRecord) -> str:
+        """Store ``record`` and return its run id."""
+        ...
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One instant to draw, NED.
+
+    Attributes:
+        pos, vel: (N, 3) positions [m] and velocities [m/s].
+        time: simulated time [s].
+        neighbours: (N, k) neighbour indices (-1 padded).
+        colliding: (N,) agents in an agent or obstacle collision.
+        attitude: (N, 4) body-to-NED quaternions (w first) for rigid bodies, else None.
+        config: the configuration of the run; world: its obstacles.
+        colour_indices: (N,) SwarmLab colour index of each agent.
+        scene_key: changes whenever the scene must be rebuilt (new run, new replay).
+    """
+
+    pos: FloatArray
+    vel: FloatArray
+    time: float
+    neighbours: npt.NDArray[np.int64]
+    colliding: npt.NDArray[np.bool_]
+    attitude: FloatArray | None
+    config: Config
+    world: World
+    colour_indices: npt.NDArray[np.int64]
+    scene_key: tuple[str, int]
+
+
+def live_frame(snapshot: Snapshot, generation: int) -> Frame:
+    """The frame of a live snapshot; rigid bodies' ``extra["attitude"]`` (roll, pitch, yaw)
+    becomes the attitude quaternion."""
+    euler = snapshot.extra.get("attitude")
+    return Frame(
+        pos=snapshot.pos,
+        vel=snapshot.vel,
+        time=snapshot.time,
+        neighbours=snapshot.neighbours,
+        colliding=snapshot.colliding,
+        attitude=None if euler is None else euler_to_quaternion(euler),
+        config=snapshot.config,
+        world=snapshot.world,
+        colour_indices=snapshot.colours,
+        scene_key=("live", generation),
+    )
+
+
+class Replay:
+    """A stored run that the viewer plays back, sample by sample.
+
+    Attributes:
+        name: shown in the GUI; config: the run's configuration; world: its obstacles.
+        time: (T,) sample times [s]; pos, vel: (T, N, 3) NED; colours: (N,) colour indices.
+        series: metric series by name, each (T,).
+    """
+
+    _counter = 0
+
+    def __init__(self, record: RunRecord, name: str) -> None:
+        if record.pos.shape[0] == 0:
+            raise ConfigError(
+                f"{name}: the run has no trajectory (it ran with sim.record_trajectory = false)"
+            )
+        self.name = name
+        self.config = validate_config(record.config)
+        self.world = world_of(self.config)
+        self.time = np.asarray(record.time, dtype=np.float64)[: record.pos.shape[0]]
+        self.pos = np.asarray(record.pos, dtype=np.float64)
+        self.vel = np.asarray(record.vel, dtype=np.float64)
+        self.colours = np.asarray(record.colours, dtype=np.int64)
+        self.series = {k: np.asarray(v, dtype=np.float64) for k, v in record.series.items()}
+        self.record = record
+        Replay._counter += 1
+        self._key = ("replay", Replay._counter)
+
+    @classmethod
+    def from_folder(cls, folder: str | Path) -> Replay:
+        """Read a ``swarmlab run --out`` folder (config.json, metrics.csv, trajectory.npz)."""
+        path = Path(folder).expanduser()
+        return cls(read_run_folder(path), path.name)
+
+    @property
+    def n_frames(self) -> int:
+        """Number of samples."""
+        return len(self.time)
+
+    def index_at(self, t: float) -> int:
+        """The last sample at or before time ``t`` [s]."""
+        return int(np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, self.n_frames - 1))
+
+    def frame(self, k: int) -> Frame:
+        """Sample ``k`` as a frame, with neighbours and collisions recomputed."""
+        swarm = self.config.swarm
+        pos = self.pos[k]
+        nbrs = select_neighbours(pos, swarm.r, swarm.max_neig)
+        colliding = (nbrs.dist < 2.0 * swarm.r_coll).any(axis=1)
+        if self.world.n_obstacles:
+            colliding |= (surface_distances(self.world, pos) < swarm.r_coll).any(axis=1)
+        return Frame(
+            pos=pos,
+            vel=self.vel[k],
+            time=float(self.time[k]),
+            neighbours=nbrs.idx,
+            colliding=colliding,
+            attitude=None,
+            config=self.config,
+            world=self.world,
+            colour_indices=self.colours,
+            scene_key=self._key,
+        )

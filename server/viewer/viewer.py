@@ -1,0 +1,313 @@
+"""The live browser viewer: a viser server showing the live session or a stored run.
+
+A frame loop in its own thread reads ``session.snapshot()`` (never blocking the simulation
+thread), at most ``fps`` times a second sends one batched scene update inside
+``server.atomic()``, and every ``SLOW_PERIOD`` refreshes plots, readouts and controls. Wakes are
+resent at most every ``scene.TRAIL_WALL_PERIOD``. viser coalesces messages per client, so a slow
+browser drops frames instead of delaying the others. The session's events (divergence, end of
+run, refused commands) become notifications in every browser.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import threading
+import time
+from dataclasses import astuple
+from typing import Literal
+
+import viser
+
+from server.live import LiveSession
+from server.viewer.gui import Gui, build_gui
+from server.viewer.plots import MetricHistory
+from server.viewer.recording import export_replay
+from server.viewer.scene import SceneOptions, SwarmScene
+from server.viewer.source import (
+    Frame,
+    Replay,
+    RunStore,
+    live_frame,
+)
+from sim.config import ConfigError
+
+log = logging.getLogger(__name__)
+
+SLOW_PERIOD = 0.25
+"""Wall time between two refreshes of plots, readouts and synced controls [s]."""
+
+
+class Viewer:
+    """The 3D viewer and GUI of ``session`` on ``http://host:port``.
+
+    Args:
+        session: the live simulation to show and control.
+        host, port: where viser listens (port 0: any free port; a busy port moves up).
+        store: the run store for "open run" and "save live run" (optional).
+        fps: largest scene update rate [Hz].
+    """
+
+    def __init__(
+        self,
+        session: LiveSession,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        store: RunStore | None = None,
+        fps: float = 30.0,
+    ) -> None:
+        self.session = session
+        self.store = store
+        self.options = SceneOptions()
+        self.replay: Replay | None = None
+        self.replay_time = 0.0
+        self.replay_playing = True
+        self.replay_rate = 1.0
+        self._host, self._port, self._period = host, port, 1.0 / fps
+        self._events: collections.deque[str] = collections.deque(maxlen=50)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._scene_key: tuple[str, int] | None = None
+        self._drawn: tuple[object, ...] | None = None
+        self._last_slow = -math.inf
+        self._last_tick = time.perf_counter()
+        self._rate_probe: tuple[float, float] | None = None
+        self._sim_rate = math.nan
+        self.history = MetricHistory()
+        self.server: viser.ViserServer
+        self.scene: SwarmScene
+        self.gui: Gui
+
+    # ---------------------------------------------------------------- lifecycle
+
+    @property
+    def url(self) -> str:
+        """The address to open in a browser."""
+        return f"http://{self._host}:{self.server.get_port()}"
+
+    def start(self) -> None:
+        """Start viser, build the GUI and start the frame loop."""
+        self.server = viser.ViserServer(host=self._host, port=self._port, verbose=False)
+        self.server.gui.set_panel_label("SwarmLab")
+        self.scene = SwarmScene(self.server)
+        self.gui = build_gui(self)
+        self.gui.controls.on_pending = self._show_pending
+        self.session.on_event(self._events.append)
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._loop, name="viewer-frames", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the frame loop and the viser server (the session keeps running)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+        self.server.stop()
+
+    # ---------------------------------------------------------------- actions
+
+    def notify(
+        self,
+        client: viser.ClientHandle | None,
+        message: str,
+        *,
+        title: str = "Refused",
+        colour: str = "red",
+    ) -> None:
+        """Show ``message`` to ``client`` (None: to every browser)."""
+        clients = [client] if client is not None else list(self.server.get_clients().values())
+        for c in clients:
+            c.add_notification(title, message, auto_close_seconds=8.0, color=colour)
+
+    def apply_restart(self, client: viser.ClientHandle | None = None) -> None:
+        """Restart the live run with the pending restart-only changes."""
+        try:
+            self.gui.controls.apply_restart()
+        except ConfigError as err:
+            self.notify(client, str(err))
+
+    def select(self, index: int) -> None:
+        """Highlight drone ``index`` and show its state plots."""
+        self.options.selected = index
+        self.gui.inspector.clear()
+
+    def open_folder(self, folder: str, client: viser.ClientHandle | None = None) -> None:
+        """Replay a ``swarmlab run --out`` folder."""
+        try:
+            self.open_replay(Replay.from_folder(folder))
+        except ConfigError as err:
+            self.notify(client, str(err), title="Cannot open the run")
+
+    def open_run(self, run_id: str, client: viser.ClientHandle | None = None) -> None:
+        """Replay run ``run_id`` of the store."""
+        if self.store is None:
+            return
+        try:
+            self.open_replay(Replay(self.store.load_record(run_id.strip()), f"run {run_id}"))
+        except (KeyError, ConfigError) as err:
+            self.notify(client, f"run {run_id!r}: {err}", title="Cannot open the run")
+
+    def save_live_run(self, client: viser.ClientHandle | None = None) -> str | None:
+        """Save the live run so far to the store; returns its run id."""
+        if self.store is None:
+            return None
+        run_id = self.store.save_record(self.session.record())
+        self.notify(client, f"Saved as run {run_id}.", title="Saved", colour="green")
+        return run_id
+
+    def open_replay(self, replay: Replay) -> None:
+        """Show ``replay`` instead of the live session, from its start."""
+        self.replay_time = float(replay.time[0])
+        self.replay = replay
+        scrubber = self.gui.scrubber
+        scrubber.max = float(replay.time[-1])
+        scrubber.min = float(replay.time[0])
+        scrubber.step = float(replay.config.sim.sample_period)
+        scrubber.disabled = False
+        self.gui.replay_status.content = (
+            f"Replaying **{replay.name}**: {replay.pos.shape[1]} agents, "
+            f"{replay.time[-1]:.1f} s, {replay.n_frames} samples."
+        )
+
+    def close_replay(self) -> None:
+        """Go back to the live session."""
+        self.replay = None
+        self.gui.scrubber.disabled = True
+        self.gui.replay_status.content = "Showing the live simulation."
+
+    def seek(self, t: float) -> None:
+        """Move the replay to time ``t`` [s]."""
+        self.replay_time = t
+
+    def export(self, fmt: Literal["viser", "html"] = "viser") -> bytes:
+        """The replay (or the live run so far) as a ``.viser`` recording or an HTML page."""
+        replay = self.replay or Replay(self.session.record(), "live run")
+        return export_replay(replay, self.options, fmt=fmt)
+
+    def download(self, client: viser.ClientHandle | None, fmt: Literal["viser", "html"]) -> None:
+        """Send the export to ``client``'s browser as a file download."""
+        name = (self.replay.name if self.replay else "live-run").replace(" ", "-")
+        try:
+            data = self.export(fmt)
+        except ConfigError as err:
+            self.notify(client, str(err), title="Cannot export")
+            return
+        target = client if client is not None else self.server
+        target.send_file_download(f"{name}.{'viser' if fmt == 'viser' else 'html'}", data)
+
+    # ---------------------------------------------------------------- the frame loop
+
+    def _loop(self) -> None:
+        deadline = time.perf_counter()
+        while not self._stop.is_set():
+            try:
+                self._tick(time.perf_counter())
+            except Exception:  # a bad frame must not end the viewer
+                log.exception("viewer frame failed")
+            deadline = max(deadline + self._period, time.perf_counter() - self._period)
+            self._stop.wait(max(0.0, deadline - time.perf_counter()))
+
+    def _tick(self, now: float) -> None:
+        elapsed, self._last_tick = now - self._last_tick, now
+        while self._events:
+            self._announce(self._events.popleft())
+        frame = self._replay_frame(elapsed) if self.replay else self._live_frame()
+        if frame.scene_key != self._scene_key or len(frame.pos) != self.scene.n_agents:
+            self._rebuild(frame)
+        drawn = (frame.scene_key, frame.time, frame.config, astuple(self.options))
+        if drawn != self._drawn:
+            self._drawn = drawn
+            with self.server.atomic():
+                self.scene.update(frame, self.options, now)
+                if self.options.follow:
+                    self.scene.follow(frame)
+        if self.replay is None and 0 <= self.options.selected < len(frame.pos):
+            i = self.options.selected
+            self.gui.inspector.add(frame.time, frame.pos[i], frame.vel[i])
+        if now - self._last_slow >= SLOW_PERIOD:
+            self._last_slow = now
+            self._refresh(frame, now)
+
+    def _live_frame(self) -> Frame:
+        snapshot = self.session.snapshot()
+        frame = live_frame(snapshot, self.session.status()["generation"])
+        if frame.scene_key == self._scene_key:
+            self._history_add(frame, snapshot.metrics)
+        return frame
+
+    def _history_add(self, frame: Frame, metrics: dict[str, float]) -> None:
+        self.history.add(frame.time, metrics, frame.config.sim.sample_period)
+
+    def _replay_frame(self, elapsed: float) -> Frame:
+        replay = self.replay
+        assert replay is not None
+        if self.replay_playing:
+            self.replay_time += elapsed * self.replay_rate
+            if self.replay_time > replay.time[-1]:
+                self.replay_time = float(replay.time[0])
+        return replay.frame(replay.index_at(self.replay_time))
+
+    def _rebuild(self, frame: Frame) -> None:
+        self.scene.build(frame)
+        self._scene_key = frame.scene_key
+        self._drawn = None
+        self.history.clear()
+        self.gui.inspector.clear()
+        self.gui.selected.max = len(frame.pos) - 1
+        if self.options.selected >= len(frame.pos):
+            self.gui.selected.value = 0
+
+    def _refresh(self, frame: Frame, now: float) -> None:
+        i = self.options.selected
+        if self.replay is not None:
+            replay = self.replay
+            k = replay.index_at(self.replay_time) + 1
+            series = {name: values[:k] for name, values in replay.series.items()}
+            self.gui.plots.update(replay.time[:k], series, replay.config)
+            if 0 <= i < replay.pos.shape[1]:
+                self.gui.inspector.show_history(
+                    replay.time[:k], replay.pos[:k, i], replay.vel[:k, i]
+                )
+            self.gui.scrubber.value = round(self.replay_time, 6)
+            return
+        t, series = self.history.arrays()
+        self.gui.plots.update(t, series, frame.config)
+        self.gui.inspector.update()
+        self.gui.controls.sync(frame.config)
+        self._show_status(now)
+
+    def _show_status(self, now: float) -> None:
+        status = self.session.status()
+        if self._rate_probe is None or now - self._rate_probe[0] >= 1.0:
+            if self._rate_probe is not None:
+                wall, sim_time = self._rate_probe
+                self._sim_rate = (status["time"] - sim_time) / (now - wall)
+            self._rate_probe = (now, status["time"])
+        state = "playing" if status["playing"] else "paused"
+        if status["finished"]:
+            state = "finished"
+        lines = [
+            f"**t = {status['time']:.1f} s** of {status['end_time']:g} s · step {status['step']}"
+            f" · N = {status['nb_agents']} · {state}",
+            f"Simulated speed: {self._sim_rate:.2f}x real time · compute: "
+            f"{status['rtf']:.3f} s per simulated s (RTF)",
+        ]
+        if status["error"]:
+            lines.append(f"**Stopped:** {status['error']}")
+        self.gui.status.content = "\n\n".join(lines)
+
+    def _show_pending(self) -> None:
+        pending = self.gui.controls.pending
+        self.gui.pending.content = (
+            "Pending: " + ", ".join(f"`{k} = {v}`" for k, v in pending.items()) if pending else ""
+        )
+
+    def _announce(self, message: str) -> None:
+        if message.startswith("paused:"):
+            self.notify(None, message.removeprefix("paused:").strip(), title="Simulation paused")
+        elif message.startswith("finished:"):
+            self.notify(None, "The run reached sim.end_time.", title="Finished", colour="blue")
+        elif message.startswith("command refused:"):
+            self.notify(None, message.removeprefix("command refused:").strip())

@@ -1,0 +1,144 @@
+"""Physical, actuator, battery and autopilot parameters of the quadcopter (spec §11, §12.5).
+
+Defaults are SwarmLab's ``param_quadcopter`` (a 0.296 kg "+" quadcopter, spec §11.1–11.2) and
+``param_battery`` (spec §11.6). Gains are not parameters: they are computed from these values
+by :func:`sim.quadcopter.gains.compute_gains` exactly as SwarmLab does (spec §12.5).
+
+Values SwarmLab defines but never uses are left out: the propeller inertia (its acceleration is
+taken as 0), the battery time constant, the take-off zone of the unreachable take-off branch,
+the version-3/4 (acceleration/position) gains and limits (those autopilots cannot run, Q12),
+and the unused multi-rate frequencies (spec §4.1).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import model_validator
+
+from sim._params import FrozenModel, param
+
+
+class BatteryParams(FrozenModel):
+    """Battery model of spec §11.6 (SwarmLab's ``param_battery``), shared by quad and wing.
+
+    Voltage V = e0 + e1 (Q/Qf) + e2 (Q/Qf)² − R Ī − A exp(−B (Qf − Q)); motor power
+    P(rpm) = p0 (p1 rpm² + p2 rpm⁴ + p3 rpm⁶ + p4 rpm⁸) per motor.
+    """
+
+    e0: float = param(12.69, "Voltage polynomial: constant term", unit="V")
+    e1: float = param(-3.14, "Voltage polynomial: linear term in Q/Qf", unit="V")
+    e2: float = param(1.58, "Voltage polynomial: quadratic term in (Q/Qf)²", unit="V")
+    A: float = param(1.53, "Amplitude of the end-of-charge voltage drop", unit="V", ge=0)
+    B: float = param(29.89, "Rate of the end-of-charge voltage drop", unit="1/Ah", ge=0)
+    V0: float = param(12.59, "Initial voltage", unit="V", gt=0, le=1000)
+    Q0: float = param(0.034, "Initially consumed charge", unit="Ah", ge=0)
+    Qf: float = param(1.20, "Full capacity", unit="Ah", gt=0)
+    R: float = param(0.061, "Internal resistance", unit="ohm", ge=0)
+    power_board: float = param(0.0, "Constant power of the electronics", unit="W", ge=0)
+    p0: float = param(0.73, "Motor power polynomial: overall factor", ge=0)
+    p1: float = param(1.31e-7, "Motor power polynomial: rpm² coefficient", unit="W/rpm^2")
+    p2: float = param(4.03e-15, "Motor power polynomial: rpm⁴ coefficient", unit="W/rpm^4")
+    p3: float = param(-1.22e-23, "Motor power polynomial: rpm⁶ coefficient", unit="W/rpm^6")
+    p4: float = param(1.65e-31, "Motor power polynomial: rpm⁸ coefficient", unit="W/rpm^8")
+
+    @model_validator(mode="after")
+    def _charge_below_capacity(self) -> BatteryParams:
+        if self.Qf <= self.Q0:
+            raise ValueError("Q0 (consumed charge at start) must be below the capacity Qf")
+        return self
+
+
+class QuadcopterParams(FrozenModel):
+    """The quadcopter of spec §11–12: body, motors, drag, autopilot tuning and options.
+
+    Frames: world NED (x north, y east, z down), body FRD (x forward, y right, z down).
+    Motor layout "+": motors 1 (+x) and 3 (−x) pitch, 2 (+y) and 4 (−y) roll (spec §11.2).
+
+    Options (how SwarmLab's quirks are treated, spec §22):
+
+    - ``start`` (Q19): SwarmLab resets every PID loop to zero at t = 0, so the thrust starts at
+      0 and a swarm falls about 50 m in its first 10 s before the vertical-speed integrator
+      holds it (spec §26.5). The default ``"hover"`` starts the vertical-speed integrator at
+      the value that gives the hover thrust m g, so a swarm at rest holds its altitude from
+      t = 0; ``"swarmlab"`` is the faithful zero start.
+    - ``rate_feedback`` (Q11): SwarmLab multiplies the body rates (already in rad/s) by π/180
+      before the derivative term, which gives D ≈ ω_c − 1.745 ω. The default ``"swarmlab"``
+      keeps it (it reproduces the reference trajectories; spec §26.6); ``"per_step"`` feeds
+      ω T_s, consistent with the per-step command difference, so D ≈ ω_c − ω as designed.
+    """
+
+    mass: float = param(0.468 / math.sqrt(2.5), "Mass m", unit="kg", gt=0, le=1000)
+    J_x: float = param(0.004856, "Moment of inertia about body x", unit="kg m^2", gt=0)
+    J_y: float = param(0.004856, "Moment of inertia about body y", unit="kg m^2", gt=0)
+    J_z: float = param(0.008801, "Moment of inertia about body z", unit="kg m^2", gt=0)
+    J_xz: float = param(0.0, "Product of inertia J_xz", unit="kg m^2")
+    l_arm: float = param(0.225, "Arm length (centre to motor)", unit="m", gt=0, le=10)
+    k_omega: float = param(2000 / 2.5, "Maximum motor speed (δ = 1)", unit="rad/s", gt=0)
+    C_prop: float = param(2.98e-6, "Thrust coefficient, T = C_prop ω²", unit="N s^2", gt=0)
+    CD: float = param(1.14e-7, "Yaw drag-torque coefficient, τ = CD ω²", unit="N m s^2", gt=0)
+    drag_area: float = param(0.08, "Area of the quadratic air drag", unit="m^2", ge=0)
+    A_x: float = param(0.25, "Linear drag along x (gain formulas only)", unit="kg/s", ge=0)
+    A_y: float = param(0.25, "Linear drag along y (gain formulas only)", unit="kg/s", ge=0)
+    A_z: float = param(0.25, "Linear drag along z (gain formulas only)", unit="kg/s", ge=0)
+    gravity: float = param(9.81, "Gravitational acceleration g", unit="m/s^2", gt=0, le=100)
+    rho: float = param(1.2682, "Air density ρ", unit="kg/m^3", ge=0, le=100)
+
+    zeta: float = param(0.7, "Damping ratio of every loop (SwarmLab's KSI_OPT)", gt=0, le=10)
+    omega_n_phi: float = param(4.0, "Natural frequency of the roll loop", unit="rad/s", gt=0)
+    omega_n_theta: float = param(4.0, "Natural frequency of the pitch loop", unit="rad/s", gt=0)
+    omega_n_psi: float = param(3.0, "Natural frequency of the yaw loop", unit="rad/s", gt=0)
+    omega_n_vd: float = param(5.0, "Natural frequency of the down-speed loop", unit="rad/s", gt=0)
+    omega_n_vn: float = param(1.0, "Natural frequency of the north-speed loop", unit="rad/s", gt=0)
+    omega_n_ve: float = param(1.0, "Natural frequency of the east-speed loop", unit="rad/s", gt=0)
+    delta_uh: float = param(
+        0.31,
+        "Per-motor δ SwarmLab uses for the hover thrust u_h = 4 C_prop (k_omega δ)² in the "
+        "horizontal gains",
+        gt=0,
+        le=1,
+    )
+    kp_h: float = param(1.5, "Altitude loop k_p (attitude autopilot)", unit="N/m")
+    ki_h: float = param(0.5, "Altitude loop k_i (attitude autopilot)", unit="N/(m s)")
+    kd_h: float = param(2.5, "Altitude loop k_d (attitude autopilot)", unit="N s/m")
+    tau_d: float = param(0.1, "Time constant of the derivative filter", unit="s", gt=0, le=10)
+
+    phi_max: float = param(40.0, "Largest roll command", unit="deg", gt=0, lt=90)
+    theta_max: float = param(40.0, "Largest pitch command", unit="deg", gt=0, lt=90)
+    thrust_max: float = param(
+        800.0,
+        "Thrust limit of the PID loops (SwarmLab sets it to k_omega, so it never acts)",
+        unit="N",
+        gt=0,
+    )
+    torque_max: float = param(100.0, "Torque limit of the attitude loops", unit="N m", gt=0)
+    delta_max: float = param(1.0, "Largest normalised motor speed δ", gt=0, le=1)
+
+    start: Literal["hover", "swarmlab"] = param(
+        "hover",
+        "Q19: start with the hover thrust ('hover') or, as SwarmLab, with every PID loop at "
+        "zero, so the drones first fall ('swarmlab')",
+    )
+    rate_feedback: Literal["swarmlab", "per_step"] = param(
+        "swarmlab",
+        "Q11: body-rate feedback of the attitude derivative terms: SwarmLab's ω π/180 or "
+        "ω T_s (consistent with the per-step command difference)",
+    )
+    n_substeps: int = param(
+        10, "Bogacki–Shampine substeps per step (SwarmLab's ode23 takes 10)", ge=1, le=1000
+    )
+    backend: Literal["numba", "numpy"] = param(
+        "numba", "Compiled per-drone kernel ('numba') or the vectorised reference ('numpy')"
+    )
+    battery: BatteryParams = BatteryParams()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> QuadcopterParams:
+        if self.J_x * self.J_z - self.J_xz**2 <= 0:
+            raise ValueError("J_x J_z - J_xz² must be positive (a physical inertia)")
+        if self.start == "hover" and self.A_z == self.omega_n_vd**2 * self.mass:
+            raise ValueError(
+                "start 'hover' needs a down-speed integrator: ki_vd = A_z - omega_n_vd² mass is 0"
+            )
+        return self
