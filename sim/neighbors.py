@@ -100,7 +100,7 @@ def _tree(
     bound = np.nextafter(radius, np.inf) if np.isfinite(radius) else np.inf
     extra = 1
     while True:
-        dist, idx = tree.query(pos, k=k + extra, distance_upper_bound=bound, workers=-1)
+        dist, idx = tree.query(pos, k=k + extra, distance_upper_bound=bound)
         zero = dist == 0
         if zero.sum(axis=1).max() <= extra or extra + k >= pos.shape[0]:
             break
@@ -237,7 +237,7 @@ class NeighbourFinder:
             return
         rows = np.arange(n) if rows is None else rows
         self._renewed = len(rows)
-        dist, idx = cKDTree(pos).query(pos[rows], k=m + 2, workers=-1)
+        dist, idx = cKDTree(pos).query(pos[rows], k=m + 2)
         own = idx == rows[:, None]
         order = np.argsort(own, axis=1, kind="stable")[:, : m + 1]
         idx = np.take_along_axis(idx, order, axis=1)
