@@ -99,10 +99,11 @@ def _parser() -> argparse.ArgumentParser:
 
     from server.bench import add_bench_parser
     from server.reproduce import add_reproduce_parser
+    from server.serve import add_serve_parser
 
     add_bench_parser(sub)
     add_reproduce_parser(sub)
-    importlib.import_module("server.serve").add_serve_parser(sub)
+    add_serve_parser(sub)
     return parser
 
 

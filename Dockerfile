@@ -1,0 +1,28 @@
+# swarmlab serve in a slim image: REST API + dashboard on 8000, 3D viewer on 8080.
+#   docker build -t swarmlab .
+#   docker run -p 8000:8000 -p 8080:8080 -v swarmlab-data:/data swarmlab
+FROM python:3.11-slim
+
+ENV PYTHONUNBUFFERED=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
+    PIP_NO_CACHE_DIR=1 \
+    NUMBA_CACHE_DIR=/tmp/numba-cache \
+    SWARMLAB_DB_PATH=/data/swarmlab-runs.sqlite3
+
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY sim ./sim
+COPY server ./server
+COPY presets ./presets
+COPY web ./web
+RUN pip install . \
+    && useradd --create-home --uid 10001 swarmlab \
+    && mkdir -p /data \
+    && chown swarmlab /data
+
+USER swarmlab
+VOLUME ["/data"]
+EXPOSE 8000 8080
+HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
+    CMD ["python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=4)"]
+CMD ["swarmlab", "serve", "--host", "0.0.0.0"]

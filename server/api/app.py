@@ -1,0 +1,84 @@
+"""The FastAPI application factory: routers, middleware, error handlers, dashboard, lifespan."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import Depends, FastAPI
+from fastapi.concurrency import run_in_threadpool
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.staticfiles import StaticFiles
+
+import sim
+from server.api.deps import require_token
+from server.api.errors import install_error_handlers
+from server.api.middleware import AccessLogMiddleware, BodyLimitMiddleware
+from server.api.routes import health, presets, runs
+from server.api.routes import live as live_routes
+from server.live import LiveSession
+from server.runs import RunManager
+from server.settings import Settings
+from server.store import RunStore
+
+log = logging.getLogger(__name__)
+
+DESCRIPTION = """Runs of the SwarmLab drone swarm simulator over REST: queue a run from a preset
+or a full configuration, follow it, read its metric series and trajectory, export its files;
+steer the live simulation of the 3D viewer. The dashboard is served at `/`."""
+
+
+def create_app(settings: Settings | None = None, *, live: LiveSession | None = None) -> FastAPI:
+    """A new application with its own store and run manager.
+
+    Args:
+        settings: server settings (default: read from ``SWARMLAB_*`` variables).
+        live: the live simulation to expose under ``/api/live`` (its owner starts and stops
+            it); without one those endpoints answer 404.
+
+    The run manager starts with the application's lifespan (``with TestClient(app)``, or
+    uvicorn) and, at shutdown, interrupts running runs and stops its workers.
+    """
+    settings = settings or Settings()
+    store = RunStore(settings.db_path)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        manager = RunManager(store, settings)
+        app.state.manager = manager
+        await run_in_threadpool(manager.start)
+        try:
+            yield
+        finally:
+            await run_in_threadpool(manager.close)
+            store.close()
+            log.info("api stopped")
+
+    app = FastAPI(
+        title="SwarmLab API",
+        version=sim.__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.store = store
+    app.state.live = live
+    install_error_handlers(app)
+    guarded = [Depends(require_token)]
+    for module in (runs, presets, live_routes, health):
+        app.include_router(module.router, dependencies=guarded)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["*"],
+            allow_headers=["Authorization", "Content-Type"],
+        )
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(AccessLogMiddleware)
+    if settings.web_dir.is_dir():
+        app.mount("/", StaticFiles(directory=settings.web_dir, html=True), name="dashboard")
+    else:
+        log.warning("no dashboard", extra={"web_dir": str(settings.web_dir)})
+    return app

@@ -1,0 +1,150 @@
+"""``/api/live``: the live simulation shown by the 3D viewer: read, steer, save as a run."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from fastapi.exceptions import RequestValidationError
+
+from server.api.columnar import (
+    columns,
+    json_response,
+    split_names,
+    to_json_list,
+    unknown_series,
+)
+from server.api.columnar import window as time_window
+from server.api.deps import LiveDep, SettingsDep, StoreDep
+from server.api.errors import StrictJSONRoute, config_error
+from server.api.schemas import (
+    ColumnarSeries,
+    LiveAgents,
+    LiveConfig,
+    LiveParamsUpdate,
+    LiveRestart,
+    LiveStatus,
+    RunAccepted,
+)
+from server.runs import check_limits
+from sim.config import ConfigError, apply_overrides, validate_config
+
+router = APIRouter(prefix="/api/live", tags=["live"], route_class=StrictJSONRoute)
+
+MAX_STEPS_PER_REQUEST = 10_000
+
+
+@router.get("", response_model=LiveStatus)
+def live_status(live: LiveDep) -> dict[str, Any]:
+    """Playing or paused, time, speed, error, the latest metric sample and the config."""
+    snapshot = live.snapshot()
+    return {
+        **live.status(),
+        "metrics": snapshot.metrics,
+        "config": snapshot.config.model_dump(mode="json"),
+    }
+
+
+@router.get("/agents", response_model=LiveAgents)
+def live_agents(live: LiveDep) -> Response:
+    """Positions and velocities of every agent now (NED)."""
+    snapshot = live.snapshot()
+    return json_response(
+        {
+            "time": snapshot.time,
+            "pos": to_json_list(snapshot.pos),
+            "vel": to_json_list(snapshot.vel),
+            "colliding": snapshot.colliding.tolist(),
+        }
+    )
+
+
+@router.get("/metrics", response_model=ColumnarSeries)
+async def live_metrics(
+    live: LiveDep,
+    series: Annotated[list[str] | None, Query()] = None,
+    max_points: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
+) -> Response:
+    """The series recorded since the last reset, columnar as ``/api/runs/{id}/metrics``."""
+    names = split_names(series)
+    if unknown_series(names):
+        raise RequestValidationError(
+            [
+                {
+                    "loc": ("query", "series"),
+                    "msg": f"unknown series {unknown_series(names)}",
+                    "type": "enum",
+                }
+            ]
+        )
+    record = await run_in_threadpool(live.record)
+    data = {"time": record.time, **record.series}
+    return json_response(columns(data, names, time_window(record.time, max_points=max_points)))
+
+
+@router.post("/play", response_model=LiveStatus)
+def live_play(live: LiveDep) -> dict[str, Any]:
+    """Resume stepping."""
+    live.play()
+    return live_status(live)
+
+
+@router.post("/pause", response_model=LiveStatus)
+def live_pause(live: LiveDep) -> dict[str, Any]:
+    """Stop stepping; the state is kept."""
+    live.pause()
+    return live_status(live)
+
+
+@router.post("/step", response_model=LiveStatus)
+def live_step(
+    live: LiveDep, n: Annotated[int, Query(ge=1, le=MAX_STEPS_PER_REQUEST)] = 1
+) -> dict[str, Any]:
+    """Advance ``n`` steps (meant for a paused simulation)."""
+    live.step(n)
+    return live_status(live)
+
+
+@router.post("/reset", response_model=LiveStatus)
+def live_reset(live: LiveDep) -> dict[str, Any]:
+    """Start over from t = 0 with the current configuration."""
+    live.reset()
+    return live_status(live)
+
+
+@router.patch("/params", response_model=LiveConfig)
+def live_params(body: LiveParamsUpdate, live: LiveDep) -> dict[str, Any]:
+    """Change live parameters (``swarm.v_ref``, ``swarm.d_ref``...) between two steps."""
+    try:
+        config = live.set_params(body.changes)
+    except ConfigError as err:
+        raise config_error(
+            err, overrides=body.changes, loc=("body", "changes"), overrides_loc=("body", "changes")
+        ) from None
+    return {"config": config.model_dump(mode="json")}
+
+
+@router.post("/restart", response_model=LiveConfig)
+def live_restart(body: LiveRestart, live: LiveDep, settings: SettingsDep) -> dict[str, Any]:
+    """Restart from t = 0 with changes to any field (agents, map, seed...)."""
+    try:
+        config = validate_config(
+            apply_overrides(live.config.model_dump(mode="python"), body.overrides)
+        )
+        check_limits(config, settings)
+    except ConfigError as err:
+        raise config_error(err, overrides=body.overrides, loc=("body", "overrides")) from None
+    live.reset(config)
+    return {"config": config.model_dump(mode="json")}
+
+
+@router.post("/save", status_code=201, response_model=RunAccepted)
+async def live_save(request: Request, live: LiveDep, store: StoreDep) -> RunAccepted:
+    """Store what the live simulation recorded since its last reset as a ``done`` run."""
+    try:
+        record = await run_in_threadpool(live.record)
+    except TimeoutError as err:
+        raise HTTPException(503, str(err)) from None
+    run_id = await run_in_threadpool(store.save_record, record)
+    return RunAccepted(id=run_id, status="done", url=str(request.url_for("get_run", run_id=run_id)))

@@ -1,0 +1,230 @@
+"""``/api/runs``: submit, list, read, export, cancel and delete runs."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi.exceptions import RequestValidationError
+
+from server.api.columnar import columns, json_response, split_names, to_json_list, unknown_series
+from server.api.columnar import window as time_window
+from server.api.deps import ManagerDep, SettingsDep, StoreDep
+from server.api.errors import StrictJSONRoute, config_error
+from server.api.schemas import (
+    ColumnarSeries,
+    RunAccepted,
+    RunCreate,
+    RunList,
+    RunPublic,
+    RunStatus,
+    RunSummary,
+    Trajectory,
+)
+from server.export import write_run_folder
+from server.runs import QueueFull, check_limits
+from server.settings import Settings
+from server.store import FINAL_STATUSES
+from sim.config import Config, ConfigError, apply_overrides, load_config, validate_config
+
+router = APIRouter(prefix="/api/runs", tags=["runs"], route_class=StrictJSONRoute)
+
+TimeBound = Annotated[float | None, Query(allow_inf_nan=False, description="[s]")]
+
+EXPORT_FILES = {
+    "csv": ("metrics.csv", "text/csv"),
+    "npz": ("trajectory.npz", "application/octet-stream"),
+    "json": ("config.json", "application/json"),
+}
+
+
+def resolve_config(body: RunCreate, settings: Settings) -> Config:
+    """The config a request describes, within the server's limits (422 naming the field)."""
+    try:
+        if body.config is not None:
+            config = body.config
+            if body.overrides:
+                data = apply_overrides(config.model_dump(mode="python"), body.overrides)
+                config = validate_config(data)
+        else:
+            config = load_config(body.preset, body.overrides)
+        check_limits(config, settings)
+    except ConfigError as err:
+        raise config_error(err, overrides=body.overrides) from None
+    return config
+
+
+def _public(request: Request, run: dict[str, Any], manager: ManagerDep) -> dict[str, Any]:
+    url = str(request.url_for("get_run", run_id=run["id"]))
+    out = {**run, "url": url}
+    if run["status"] == "running":
+        out["progress"] = manager.progress(run["id"]) or run["progress"]
+    return out
+
+
+@router.post("", status_code=202, response_model=RunAccepted)
+def create_run(
+    body: RunCreate,
+    request: Request,
+    response: Response,
+    manager: ManagerDep,
+    settings: SettingsDep,
+) -> RunAccepted:
+    """Queue a run from a preset plus overrides, or from a full config; it runs in a worker.
+
+    429 with ``Retry-After`` when the queue is full.
+    """
+    config = resolve_config(body, settings)
+    try:
+        run_id = manager.submit(config, preset=body.preset, overrides=body.overrides)
+    except QueueFull as err:
+        raise HTTPException(429, str(err), headers={"Retry-After": str(err.retry_after)}) from None
+    url = str(request.url_for("get_run", run_id=run_id))
+    response.headers["Location"] = url
+    return RunAccepted(id=run_id, status="queued", url=url)
+
+
+@router.get("", response_model=RunList)
+def list_runs(
+    request: Request,
+    store: StoreDep,
+    manager: ManagerDep,
+    status: RunStatus | None = None,
+    algorithm: Annotated[str | None, Query(max_length=100)] = None,
+    preset: Annotated[str | None, Query(max_length=200)] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=10_000_000)] = 0,
+) -> dict[str, Any]:
+    """Runs newest first, filtered by status, algorithm and preset, one page at a time."""
+    rows, total = store.list(
+        status=status, algorithm=algorithm, preset=preset, limit=limit, offset=offset
+    )
+    items = [RunSummary.model_validate(_public(request, row, manager)) for row in rows]
+    return {"items": items, "total": total, "limit": limit, "offset": offset}
+
+
+def _get(store: StoreDep, run_id: str) -> dict[str, Any]:
+    run = store.get(run_id)
+    if run is None:
+        raise HTTPException(404, f"no run {run_id!r}")
+    return run
+
+
+def _require_results(run: dict[str, Any]) -> None:
+    if run["status"] in ("queued", "running"):
+        raise HTTPException(409, f"run {run['id']} is {run['status']}; results come at its end")
+
+
+@router.get("/{run_id}", response_model=RunPublic)
+def get_run(
+    run_id: str, request: Request, store: StoreDep, manager: ManagerDep, settings: SettingsDep
+) -> dict[str, Any]:
+    """Status, progress, resolved config and seed, version, timings and metric summaries."""
+    run = _public(request, _get(store, run_id), manager)
+    sim_seconds, wall = run["sim_seconds"], run["wall_seconds"]
+    run["real_time_factor"] = wall / sim_seconds if sim_seconds and wall is not None else None
+    run["metrics_url"] = str(request.url_for("get_metrics", run_id=run_id))
+    run["trajectory_url"] = str(request.url_for("get_trajectory", run_id=run_id))
+    run["viewer_url"] = f"{settings.resolved_viewer_url}?run={run_id}"
+    return run
+
+
+@router.get("/{run_id}/metrics", response_model=ColumnarSeries)
+def get_metrics(
+    run_id: str,
+    store: StoreDep,
+    series: Annotated[
+        list[str] | None,
+        Query(description="Series to return (repeat or comma-separate; default: all)"),
+    ] = None,
+    t_min: TimeBound = None,
+    t_max: TimeBound = None,
+    max_points: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
+) -> Response:
+    """Metric time series, columnar: ``{"time": [...], "order": [...], ...}``; NaN is null."""
+    names = split_names(series)
+    unknown = unknown_series(names)
+    if unknown:
+        raise RequestValidationError(
+            [{"loc": ("query", "series"), "msg": f"unknown series {unknown}", "type": "enum"}]
+        )
+    if t_min is not None and t_max is not None and t_min > t_max:
+        raise RequestValidationError(
+            [{"loc": ("query", "t_max"), "msg": "t_max must not be below t_min", "type": "value"}]
+        )
+    run = _get(store, run_id)
+    _require_results(run)
+    data = store.series(run_id)
+    if data is None:
+        raise HTTPException(404, f"run {run_id} has no series ({run['status']}: {run['error']})")
+    index = time_window(data["time"], t_min=t_min, t_max=t_max, max_points=max_points)
+    return json_response(columns(data, names, index))
+
+
+@router.get("/{run_id}/trajectory", response_model=Trajectory)
+def get_trajectory(
+    run_id: str,
+    store: StoreDep,
+    max_frames: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
+    t_min: TimeBound = None,
+    t_max: TimeBound = None,
+) -> Response:
+    """Sampled positions and velocities (NED), thinned to ``max_frames`` samples on request."""
+    run = _get(store, run_id)
+    _require_results(run)
+    data = store.trajectory(run_id)
+    if data is None:
+        raise HTTPException(404, f"run {run_id} has no trajectory ({run['status']})")
+    time = data["time"][: len(data["pos"])]
+    index = time_window(time, t_min=t_min, t_max=t_max, max_points=max_frames)
+    return json_response(
+        {
+            "time": to_json_list(time[index]),
+            "pos": to_json_list(data["pos"][index]),
+            "vel": to_json_list(data["vel"][index]),
+            "colours": data["colours"].tolist(),
+        }
+    )
+
+
+@router.get(
+    "/{run_id}/export",
+    response_class=Response,
+    responses={200: {"content": {"text/csv": {}, "application/octet-stream": {}}}},
+)
+def export_run(
+    run_id: str, store: StoreDep, format: Literal["csv", "npz", "json"] = "csv"
+) -> Response:
+    """The files of ``swarmlab run --out``: metrics.csv, trajectory.npz or config.json."""
+    run = _get(store, run_id)
+    _require_results(run)
+    try:
+        record = store.load_record(run_id)
+    except KeyError:
+        raise HTTPException(404, f"run {run_id} has no results ({run['status']})") from None
+    name, media = EXPORT_FILES[format]
+    with tempfile.TemporaryDirectory(prefix="swarmlab-export-") as folder:
+        write_run_folder(record, Path(folder))
+        content = (Path(folder) / name).read_bytes()
+    disposition = f'attachment; filename="{run_id}-{name}"'
+    return Response(content, media_type=media, headers={"Content-Disposition": disposition})
+
+
+@router.delete(
+    "/{run_id}",
+    status_code=204,
+    responses={200: {"model": RunAccepted}, 202: {"model": RunAccepted}},
+)
+def delete_run(run_id: str, request: Request, store: StoreDep, manager: ManagerDep) -> Response:
+    """Cancel a queued (200) or running (202) run; delete a finished one (204)."""
+    run = _get(store, run_id)
+    url = str(request.url_for("get_run", run_id=run_id))
+    if run["status"] not in FINAL_STATUSES:
+        outcome = manager.cancel(run_id)
+        if outcome is not None:
+            code = 200 if outcome == "cancelled" else 202
+            return json_response({"id": run_id, "status": outcome, "url": url}, status_code=code)
+    store.delete(run_id)
+    return Response(status_code=204)

@@ -1,0 +1,378 @@
+"""The run manager: a bounded queue of runs executed by worker processes.
+
+The engine is CPU-bound, so each run executes in one of ``settings.workers`` long-lived worker
+processes (``multiprocessing`` with the *spawn* start method, safe next to threads). One
+dispatcher thread per worker takes the oldest queued run, sends its config down a pipe, relays
+progress messages, and stores the result the worker sends back (series and trajectory are
+compressed in the worker, so the serving process stays light).
+
+Faults: a worker that dies (killed, out of memory) marks its run ``failed`` and is replaced; a
+diverging simulation ends ``failed`` with the engine's reason and keeps its samples up to the
+divergence. Cancelling sets the worker's cancel event; the engine stops between two steps.
+
+Shutdown: running runs are asked to stop, get ``settings.shutdown_grace`` seconds, and end
+``interrupted`` (with their samples so far); queued runs stay queued in the store and start
+again with the next server. At start-up, runs the store still lists as ``running`` (the
+previous server died) are marked ``interrupted``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import multiprocessing as mp
+import signal
+import threading
+import time
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
+from multiprocessing.synchronize import Event
+from typing import Any
+
+from server.settings import Settings
+from server.store import NewRun, RunResult, RunStore, new_run_id
+from sim.config import Config, ConfigError, validate_config
+from sim.simulation import Simulation, SimulationDiverged
+
+log = logging.getLogger(__name__)
+
+POLL_SECONDS = 0.2
+"""How often a dispatcher checks that its worker is alive while waiting for messages."""
+
+
+class QueueFull(RuntimeError):
+    """The queue holds ``max_queued`` runs; ``retry_after`` is a wait estimate [s]."""
+
+    def __init__(self, retry_after: int) -> None:
+        super().__init__(f"the run queue is full; retry in about {retry_after} s")
+        self.retry_after = retry_after
+
+
+def check_limits(config: Config, settings: Settings) -> None:
+    """Raise :class:`ConfigError` (one ``field.path: reason`` line each) past a server limit."""
+    problems = []
+    n = config.swarm.nb_agents
+    if n > settings.max_agents:
+        problems.append(
+            f"swarm.nb_agents: {n} agents exceed this server's limit of {settings.max_agents} "
+            "(SWARMLAB_MAX_AGENTS)"
+        )
+    if config.sim.end_time > settings.max_end_time:
+        problems.append(
+            f"sim.end_time: {config.sim.end_time:g} s exceeds this server's limit of "
+            f"{settings.max_end_time:g} s (SWARMLAB_MAX_END_TIME)"
+        )
+    samples = config.sim.n_steps // config.sim.steps_per_sample + 1
+    if samples > settings.max_samples:
+        problems.append(
+            f"sim.sample_period: {samples} samples exceed this server's limit of "
+            f"{settings.max_samples} (SWARMLAB_MAX_SAMPLES); raise sim.sample_period"
+        )
+    elif config.sim.record_trajectory and samples * n > settings.max_trajectory_points:
+        problems.append(
+            f"sim.record_trajectory: {samples} samples x {n} agents exceed this server's "
+            f"limit of {settings.max_trajectory_points} agent-samples "
+            "(SWARMLAB_MAX_TRAJECTORY_POINTS); raise sim.sample_period or set it false"
+        )
+    if problems:
+        raise ConfigError("\n".join(problems))
+
+
+# ---------------------------------------------------------------------------- worker side
+
+
+def _worker_main(conn: Connection, cancel: Event) -> None:
+    """Body of a worker process: run the configs received on ``conn`` until ``None``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        run_id, config_data = task
+        conn.send(("result", run_id, execute_run(conn, run_id, config_data, cancel)))
+
+
+def execute_run(
+    conn: Connection | None, run_id: str, config_data: Mapping[str, Any], cancel: Event
+) -> RunResult:
+    """Run one config to its end (or to a cancel) and pack the result; never raises."""
+    try:
+        simulation = Simulation(validate_config(config_data))
+    except Exception as err:
+        return RunResult.failure(f"{type(err).__name__}: {err}")
+
+    def progress(fraction: float, _: Simulation) -> None:
+        if conn is not None:
+            conn.send(("progress", run_id, fraction))
+
+    start = time.perf_counter()
+    try:
+        record = simulation.run(progress=progress, cancel=cancel.is_set)
+    except SimulationDiverged as err:
+        record = simulation.record(status="failed", wall_seconds=time.perf_counter() - start)
+        return RunResult.from_record(record, status="failed", error=str(err))
+    except Exception as err:
+        return RunResult.failure(f"{type(err).__name__}: {err}")
+    return RunResult.from_record(record)
+
+
+# ---------------------------------------------------------------------------- server side
+
+
+@dataclass
+class _Slot:
+    """One worker process and the run it is busy with."""
+
+    index: int
+    cancel: Event
+    process: BaseProcess | None = None
+    conn: Connection | None = None
+    run_id: str | None = None
+    interrupt: bool = False
+
+
+class RunManager:
+    """Queue, workers and bookkeeping of REST runs.
+
+    Args:
+        store: where runs and results live.
+        settings: ``workers``, ``max_queued`` and ``shutdown_grace`` are read.
+    """
+
+    def __init__(self, store: RunStore, settings: Settings) -> None:
+        self.store = store
+        self.settings = settings
+        self._ctx = mp.get_context("spawn")
+        self._cond = threading.Condition()
+        self._queue: deque[str] = deque()
+        self._progress: dict[str, float] = {}
+        self._durations: deque[float] = deque(maxlen=32)
+        self._slots = [_Slot(i, self._ctx.Event()) for i in range(settings.workers)]
+        self._threads: list[threading.Thread] = []
+        self._closing = False
+        self._closed_at = math.inf
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def start(self) -> None:
+        """Recover the store's state and start the dispatchers (workers spawn on demand)."""
+        interrupted = self.store.mark_interrupted("the server stopped while the run was running")
+        with self._cond:
+            self._queue.extend(self.store.ids_with_status("queued"))
+        log.info(
+            "run manager started",
+            extra={
+                "workers": len(self._slots),
+                "requeued": len(self._queue),
+                "interrupted": interrupted,
+            },
+        )
+        for slot in self._slots:
+            thread = threading.Thread(
+                target=self._dispatch, args=(slot,), name=f"run-dispatch-{slot.index}", daemon=True
+            )
+            thread.start()
+            self._threads.append(thread)
+
+    def close(self) -> None:
+        """Interrupt running runs (after the grace period), stop the workers, keep the queue."""
+        with self._cond:
+            self._closing = True
+            self._closed_at = time.monotonic()
+            for slot in self._slots:
+                if slot.run_id is not None:
+                    slot.interrupt = True
+                    slot.cancel.set()
+            self._cond.notify_all()
+        for thread in self._threads:
+            thread.join(self.settings.shutdown_grace + 5.0)
+        for slot in self._slots:
+            self._stop_worker(slot)
+
+    # ------------------------------------------------------------------ requests
+
+    def submit(
+        self,
+        config: Config,
+        *,
+        preset: str | None = None,
+        overrides: Mapping[str, Any] | None = None,
+    ) -> str:
+        """Queue a run; return its id. Raises :class:`QueueFull` when the queue is full."""
+        with self._cond:
+            if len(self._queue) >= self.settings.max_queued or self._closing:
+                raise QueueFull(self.retry_after())
+            run_id = new_run_id()
+            self.store.create(
+                NewRun(
+                    run_id,
+                    config.model_dump(mode="json"),
+                    preset=preset,
+                    overrides=dict(overrides or {}),
+                )
+            )
+            self._queue.append(run_id)
+            self._cond.notify()
+        log.info("run queued", extra={"run_id": run_id, "queued": len(self._queue)})
+        return run_id
+
+    def cancel(self, run_id: str) -> str | None:
+        """Cancel a queued or running run: ``"cancelled"`` (it was queued), ``"cancelling"``
+        (the worker is told to stop) or None (the run is not active here)."""
+        with self._cond:
+            if run_id in self._queue:
+                self._queue.remove(run_id)
+                self.store.set_status(run_id, "cancelled", "cancelled before it started")
+                return "cancelled"
+            for slot in self._slots:
+                if slot.run_id == run_id:
+                    slot.cancel.set()
+                    return "cancelling"
+        return None
+
+    def progress(self, run_id: str) -> float | None:
+        """Fraction done of a running run (None if it is not running here)."""
+        return self._progress.get(run_id)
+
+    def is_active(self, run_id: str) -> bool:
+        """Whether the run is queued or running in this manager."""
+        with self._cond:
+            return run_id in self._queue or any(s.run_id == run_id for s in self._slots)
+
+    def retry_after(self) -> int:
+        """Seconds until a queue slot is likely to free up (1 to 3600)."""
+        mean = sum(self._durations) / len(self._durations) if self._durations else 5.0
+        return int(min(3600, max(1, math.ceil(mean / len(self._slots)))))
+
+    def stats(self) -> dict[str, int]:
+        """Queued runs, running runs, live worker processes."""
+        with self._cond:
+            return {
+                "queued": len(self._queue),
+                "running": sum(s.run_id is not None for s in self._slots),
+                "workers_alive": sum(
+                    s.process is not None and s.process.is_alive() for s in self._slots
+                ),
+                "workers": len(self._slots),
+            }
+
+    def worker_pid(self, run_id: str) -> int | None:
+        """Process id of the worker running ``run_id`` (None if none)."""
+        with self._cond:
+            for slot in self._slots:
+                if slot.run_id == run_id and slot.process is not None:
+                    return slot.process.pid
+        return None
+
+    # ------------------------------------------------------------------ dispatching
+
+    def _dispatch(self, slot: _Slot) -> None:
+        while True:
+            with self._cond:
+                while not self._queue and not self._closing:
+                    self._cond.wait()
+                if self._closing:
+                    return
+                run_id = self._queue.popleft()
+                slot.run_id, slot.interrupt = run_id, False
+                slot.cancel.clear()
+            try:
+                self._execute(slot, run_id)
+            except Exception as err:  # the store or a pipe failed: record it, keep serving
+                log.exception("dispatcher error", extra={"run_id": run_id})
+                self.store.set_status(run_id, "failed", f"server error: {err}")
+                self._stop_worker(slot)
+            finally:
+                with self._cond:
+                    slot.run_id = None
+                self._progress.pop(run_id, None)
+
+    def _execute(self, slot: _Slot, run_id: str) -> None:
+        run = self.store.get(run_id)
+        if run is None or run["status"] != "queued":
+            return  # deleted or cancelled while queued
+        self._ensure_worker(slot)
+        assert slot.conn is not None
+        self.store.mark_running(run_id)
+        self._progress[run_id] = 0.0
+        log.info("run started", extra={"run_id": run_id, "worker": slot.index})
+        started = time.monotonic()
+        slot.conn.send((run_id, run["config"]))
+        result = self._await_result(slot, run_id)
+        if slot.interrupt:
+            result.status, result.error = "interrupted", "the server shut down during the run"
+        self.store.finish(run_id, result)
+        self._durations.append(time.monotonic() - started)
+        log.info(
+            "run ended",
+            extra={
+                "run_id": run_id,
+                "status": result.status,
+                "error": result.error,
+                "wall_seconds": round(result.wall_seconds, 3),
+            },
+        )
+
+    def _await_result(self, slot: _Slot, run_id: str) -> RunResult:
+        assert slot.conn is not None and slot.process is not None
+        while True:
+            if self._closing and time.monotonic() - self._closed_at > self.settings.shutdown_grace:
+                self._stop_worker(slot, kill=True)
+                return RunResult.failure("the server shut down during the run")
+            try:
+                message = slot.conn.recv() if slot.conn.poll(POLL_SECONDS) else None
+                pipe_open = True
+            except (EOFError, OSError):
+                message, pipe_open = None, False
+            if message is not None:
+                kind, message_id, payload = message
+                if message_id != run_id:
+                    continue
+                if kind == "progress":
+                    self._progress[run_id] = float(payload)
+                    continue
+                return payload
+            if not pipe_open or not slot.process.is_alive():
+                slot.process.join(1.0)
+                code = slot.process.exitcode
+                self._stop_worker(slot)
+                log.warning("worker died", extra={"run_id": run_id, "exit_code": code})
+                return RunResult.failure(f"the worker process died (exit code {code})")
+
+    def _ensure_worker(self, slot: _Slot) -> None:
+        if slot.process is not None and slot.process.is_alive():
+            return
+        self._stop_worker(slot)
+        parent, child = self._ctx.Pipe()
+        process = self._ctx.Process(
+            target=_worker_main,
+            args=(child, slot.cancel),
+            name=f"swarmlab-worker-{slot.index}",
+            daemon=True,
+        )
+        process.start()
+        child.close()
+        slot.process, slot.conn = process, parent
+
+    def _stop_worker(self, slot: _Slot, *, kill: bool = False) -> None:
+        process, conn = slot.process, slot.conn
+        slot.process = slot.conn = None
+        if process is None:
+            return
+        if conn is not None:
+            try:
+                if not kill and process.is_alive():
+                    conn.send(None)
+            except OSError:
+                pass
+            conn.close()
+        process.join(0 if kill else 2.0)
+        if process.is_alive():
+            process.kill()
+            process.join(2.0)

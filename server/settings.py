@@ -1,0 +1,79 @@
+"""Server settings, read from ``SWARMLAB_*`` environment variables (pydantic-settings).
+
+Every field has a default that works with no set-up: a SQLite file in the working directory,
+two worker processes, the API on 127.0.0.1:8000, no token, CORS off. ``docs/rest-api.md``
+lists them all.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+WEB_DIR = Path(__file__).resolve().parent.parent / "web"
+"""The dashboard's static files in a source checkout (``web/`` next to ``server/``)."""
+
+
+class Settings(BaseSettings):
+    """Configuration of ``swarmlab serve`` and of :func:`server.api.create_app`."""
+
+    model_config = SettingsConfigDict(env_prefix="SWARMLAB_", extra="ignore", frozen=True)
+
+    host: str = Field("127.0.0.1", description="Interface the API and the viewer bind to")
+    api_port: int = Field(8000, ge=0, le=65535, description="Port of the REST API and dashboard")
+    viewer_port: int = Field(8080, ge=0, le=65535, description="Port of the 3D viewer")
+    viewer_url: str | None = Field(
+        None,
+        description="Public URL of the 3D viewer for dashboard links "
+        "(default: http://<host>:<viewer_port>/)",
+    )
+    db_path: Path = Field(
+        Path("swarmlab-runs.sqlite3"), description="SQLite file holding the runs (created)"
+    )
+    web_dir: Path = Field(WEB_DIR, description="Folder of the dashboard's static files")
+    workers: int = Field(2, ge=1, le=64, description="Worker processes running simulations")
+    max_queued: int = Field(
+        100, ge=1, le=100_000, description="Runs waiting for a worker before POST answers 429"
+    )
+    max_agents: int = Field(1000, ge=1, description="Largest swarm.nb_agents of a REST run")
+    max_end_time: float = Field(
+        3600.0, gt=0, description="Longest sim.end_time of a REST run [s of simulated time]"
+    )
+    max_samples: int = Field(
+        100_000, ge=1, description="Most samples (end_time / sample_period + 1) per run"
+    )
+    max_trajectory_points: int = Field(
+        5_000_000,
+        ge=1,
+        description="Most agent-samples (samples x agents) of a recorded trajectory",
+    )
+    api_token: SecretStr | None = Field(
+        None, description="When set, mutating requests need 'Authorization: Bearer <token>'"
+    )
+    cors_origins: list[str] = Field(
+        [], description="Origins allowed by CORS (empty: CORS off), e.g. ['http://x:3000']"
+    )
+    max_body_bytes: int = Field(
+        1_000_000, ge=1024, description="Largest request body accepted (413 above)"
+    )
+    log_format: Literal["json", "keyvalue"] = Field("json", description="Log line format")
+    log_level: Literal["debug", "info", "warning", "error"] = Field("info")
+    shutdown_grace: float = Field(
+        5.0, ge=0, description="Seconds running runs get to stop at shutdown before the kill"
+    )
+
+    @field_validator("api_token")
+    @classmethod
+    def _empty_token_is_none(cls, value: SecretStr | None) -> SecretStr | None:
+        return value if value is not None and value.get_secret_value() else None
+
+    @property
+    def resolved_viewer_url(self) -> str:
+        """The viewer's URL for links (``viewer_url`` or one built from host and port)."""
+        if self.viewer_url:
+            return self.viewer_url
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "::", "") else self.host
+        return f"http://{host}:{self.viewer_port}/"

@@ -1,0 +1,416 @@
+"""The run store: one SQLite file (standard library, WAL) holding every run and its results.
+
+Tables (schema version in ``PRAGMA user_version``; ``MIGRATIONS[k]`` upgrades k -> k + 1):
+
+- ``runs``: one row per run: status, timings, the resolved config (JSON), the preset and
+  overrides it came from, the summary of each metric and the run-wide totals (JSON).
+- ``series``: the metric time series of a run, one compressed npz blob (``time`` and one
+  array per series of ``sim.metrics.METRIC_NAMES``).
+- ``trajectories``: positions, velocities and colours, one compressed npz blob laid out as
+  ``trajectory.npz`` of ``swarmlab run --out``.
+
+Each thread gets its own connection, so readers never wait for the writer (WAL). Listing uses
+indexes on creation time, status, algorithm and preset, with limit/offset pagination.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import sqlite3
+import threading
+import time
+import uuid
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+import sim
+from sim.record import RunRecord
+
+STATUSES = ("queued", "running", "done", "failed", "cancelled", "interrupted")
+"""Every status a run can have; the last four are final."""
+
+FINAL_STATUSES = frozenset(("done", "failed", "cancelled", "interrupted"))
+
+MIGRATIONS: tuple[str, ...] = (
+    """
+    CREATE TABLE runs (
+        id TEXT PRIMARY KEY,
+        created_at REAL NOT NULL,
+        started_at REAL,
+        finished_at REAL,
+        status TEXT NOT NULL,
+        source TEXT NOT NULL DEFAULT 'rest',
+        preset TEXT,
+        title TEXT NOT NULL DEFAULT '',
+        algorithm TEXT NOT NULL,
+        dynamics TEXT NOT NULL,
+        nb_agents INTEGER NOT NULL,
+        end_time REAL NOT NULL,
+        seed INTEGER NOT NULL,
+        progress REAL NOT NULL DEFAULT 0,
+        error TEXT,
+        version TEXT,
+        steps INTEGER,
+        sim_seconds REAL,
+        wall_seconds REAL,
+        config TEXT NOT NULL,
+        overrides TEXT NOT NULL DEFAULT '{}',
+        summary TEXT,
+        totals TEXT
+    );
+    CREATE INDEX runs_by_created ON runs (created_at DESC);
+    CREATE INDEX runs_by_status ON runs (status, created_at DESC);
+    CREATE INDEX runs_by_algorithm ON runs (algorithm, created_at DESC);
+    CREATE INDEX runs_by_preset ON runs (preset, created_at DESC);
+    CREATE TABLE series (
+        run_id TEXT PRIMARY KEY REFERENCES runs (id) ON DELETE CASCADE,
+        data BLOB NOT NULL
+    );
+    CREATE TABLE trajectories (
+        run_id TEXT PRIMARY KEY REFERENCES runs (id) ON DELETE CASCADE,
+        data BLOB NOT NULL
+    );
+    """,
+)
+"""Schema scripts; the database's ``user_version`` counts those already applied."""
+
+SCHEMA_VERSION = len(MIGRATIONS)
+
+LIST_COLUMNS = (
+    "id, created_at, started_at, finished_at, status, source, preset, title, algorithm, "
+    "dynamics, nb_agents, end_time, seed, progress, error, wall_seconds, sim_seconds"
+)
+
+
+class StoreError(RuntimeError):
+    """The database cannot be used (for instance, its schema is newer than this code)."""
+
+
+@dataclass
+class RunResult:
+    """What a finished run leaves in the store (produced in the worker process).
+
+    ``series_blob`` and ``trajectory_blob`` are compressed npz files (see the module docstring).
+    """
+
+    status: str
+    error: str | None
+    steps: int
+    sim_seconds: float
+    wall_seconds: float
+    version: str
+    summary: dict[str, dict[str, float | None]]
+    totals: dict[str, float | None]
+    series_blob: bytes | None = None
+    trajectory_blob: bytes | None = None
+
+    @classmethod
+    def failure(cls, error: str) -> RunResult:
+        """A run that failed before producing any sample."""
+        return cls("failed", error, 0, 0.0, 0.0, sim.__version__, {}, {})
+
+    @classmethod
+    def from_record(
+        cls, record: RunRecord, *, status: str | None = None, error: str | None = None
+    ) -> RunResult:
+        """Pack a :class:`RunRecord` (``status`` defaults to the record's)."""
+        return cls(
+            status=status or record.status,
+            error=error,
+            steps=record.steps,
+            sim_seconds=record.sim_seconds,
+            wall_seconds=record.wall_seconds,
+            version=record.version,
+            summary={name: _finite_dict(row) for name, row in record.summary().items()},
+            totals=_finite_dict(record.totals),
+            series_blob=_npz(time=record.time, **record.series),
+            trajectory_blob=_npz(
+                time=record.time, pos=record.pos, vel=record.vel, colours=record.colours
+            ),
+        )
+
+
+@dataclass
+class NewRun:
+    """A run about to be queued."""
+
+    id: str
+    config: dict[str, Any]
+    preset: str | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
+    source: str = "rest"
+    status: str = "queued"
+
+
+class RunStore:
+    """Runs in one SQLite file; safe to use from many threads.
+
+    Args:
+        path: the database file (created with its folder if missing).
+    """
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._local = threading.local()
+        self._all: list[sqlite3.Connection] = []
+        self._lock = threading.Lock()
+        self._migrate()
+
+    # ------------------------------------------------------------------ connections
+
+    def _conn(self) -> sqlite3.Connection:
+        conn = getattr(self._local, "conn", None)
+        if conn is None:
+            conn = sqlite3.connect(
+                self.path, timeout=30.0, isolation_level=None, check_same_thread=False
+            )
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA foreign_keys = ON")
+            conn.execute("PRAGMA synchronous = NORMAL")
+            self._local.conn = conn
+            with self._lock:
+                self._all.append(conn)
+        return conn
+
+    def close(self) -> None:
+        """Close every connection (the store must not be used afterwards)."""
+        with self._lock:
+            conns, self._all = self._all, []
+        for conn in conns:
+            conn.close()
+        self._local = threading.local()
+
+    def _migrate(self) -> None:
+        conn = self._conn()
+        conn.execute("PRAGMA journal_mode = WAL")
+        current = conn.execute("PRAGMA user_version").fetchone()[0]
+        if current > SCHEMA_VERSION:
+            raise StoreError(
+                f"{self.path}: schema version {current} is newer than this version of "
+                f"swarmlab supports ({SCHEMA_VERSION}); upgrade swarmlab"
+            )
+        for version in range(current + 1, SCHEMA_VERSION + 1):
+            conn.executescript(
+                f"BEGIN;\n{MIGRATIONS[version - 1]}\nPRAGMA user_version = {version};\nCOMMIT;"
+            )
+
+    @property
+    def schema_version(self) -> int:
+        """The schema version of the open database."""
+        return int(self._conn().execute("PRAGMA user_version").fetchone()[0])
+
+    # ------------------------------------------------------------------ writing
+
+    def create(self, run: NewRun) -> None:
+        """Insert a new run (status ``queued`` unless given)."""
+        cfg = run.config
+        self._conn().execute(
+            "INSERT INTO runs (id, created_at, status, source, preset, title, algorithm, "
+            "dynamics, nb_agents, end_time, seed, config, overrides) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (
+                run.id,
+                time.time(),
+                run.status,
+                run.source,
+                run.preset,
+                cfg.get("title", ""),
+                cfg["swarm"]["algorithm"],
+                cfg["swarm"]["dynamics"],
+                cfg["swarm"]["nb_agents"],
+                cfg["sim"]["end_time"],
+                cfg["sim"]["seed"],
+                json.dumps(cfg),
+                json.dumps(run.overrides),
+            ),
+        )
+
+    def mark_running(self, run_id: str) -> None:
+        """A worker took the run."""
+        self._conn().execute(
+            "UPDATE runs SET status = 'running', started_at = ? WHERE id = ?",
+            (time.time(), run_id),
+        )
+
+    def set_status(self, run_id: str, status: str, error: str | None = None) -> None:
+        """Set a status (and reason); final statuses also set the finish time."""
+        finished = time.time() if status in FINAL_STATUSES else None
+        self._conn().execute(
+            "UPDATE runs SET status = ?, error = ?, finished_at = COALESCE(?, finished_at) "
+            "WHERE id = ?",
+            (status, error, finished, run_id),
+        )
+
+    def finish(self, run_id: str, result: RunResult) -> None:
+        """Store the results of a run and its final status, atomically."""
+        conn = self._conn()
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            conn.execute(
+                "UPDATE runs SET status = ?, error = ?, finished_at = ?, "
+                "progress = COALESCE(?, progress), "
+                "version = ?, steps = ?, sim_seconds = ?, wall_seconds = ?, summary = ?, "
+                "totals = ? WHERE id = ?",
+                (
+                    result.status,
+                    result.error,
+                    time.time(),
+                    1.0 if result.status == "done" else None,
+                    result.version,
+                    result.steps,
+                    result.sim_seconds,
+                    result.wall_seconds,
+                    json.dumps(result.summary),
+                    json.dumps(result.totals),
+                    run_id,
+                ),
+            )
+            for table, blob in (
+                ("series", result.series_blob),
+                ("trajectories", result.trajectory_blob),
+            ):
+                if blob is not None:
+                    conn.execute(
+                        f"INSERT OR REPLACE INTO {table} (run_id, data) VALUES (?, ?)",
+                        (run_id, blob),
+                    )
+            conn.execute("COMMIT")
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+
+    def delete(self, run_id: str) -> bool:
+        """Delete a run and its results; False if there was none."""
+        cursor = self._conn().execute("DELETE FROM runs WHERE id = ?", (run_id,))
+        return cursor.rowcount > 0
+
+    def mark_interrupted(self, reason: str) -> int:
+        """Mark every ``running`` run ``interrupted`` (at start-up); return how many."""
+        cursor = self._conn().execute(
+            "UPDATE runs SET status = 'interrupted', error = ?, finished_at = ? "
+            "WHERE status = 'running'",
+            (reason, time.time()),
+        )
+        return cursor.rowcount
+
+    # ------------------------------------------------------------------ reading
+
+    def get(self, run_id: str) -> dict[str, Any] | None:
+        """Every column of one run (JSON columns decoded), or None."""
+        row = self._conn().execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
+        if row is None:
+            return None
+        run = dict(row)
+        for key in ("config", "overrides", "summary", "totals"):
+            run[key] = json.loads(run[key]) if run[key] is not None else None
+        return run
+
+    def list(
+        self,
+        *,
+        status: str | None = None,
+        algorithm: str | None = None,
+        preset: str | None = None,
+        limit: int = 50,
+        offset: int = 0,
+    ) -> tuple[list[dict[str, Any]], int]:
+        """One page of runs, newest first, and the number of runs matching the filters."""
+        clauses, params = [], []
+        for column, value in (("status", status), ("algorithm", algorithm), ("preset", preset)):
+            if value is not None:
+                clauses.append(f"{column} = ?")
+                params.append(value)
+        where = f"WHERE {' AND '.join(clauses)}" if clauses else ""
+        conn = self._conn()
+        total = conn.execute(f"SELECT COUNT(*) FROM runs {where}", params).fetchone()[0]
+        rows = conn.execute(
+            f"SELECT {LIST_COLUMNS} FROM runs {where} "
+            "ORDER BY created_at DESC, rowid DESC LIMIT ? OFFSET ?",
+            [*params, limit, offset],
+        ).fetchall()
+        return [dict(row) for row in rows], int(total)
+
+    def ids_with_status(self, status: str) -> list[str]:
+        """Ids of the runs with ``status``, oldest first."""
+        rows = (
+            self._conn()
+            .execute("SELECT id FROM runs WHERE status = ? ORDER BY created_at, rowid", (status,))
+            .fetchall()
+        )
+        return [row[0] for row in rows]
+
+    def counts(self) -> dict[str, int]:
+        """Number of runs per status."""
+        rows = self._conn().execute("SELECT status, COUNT(*) FROM runs GROUP BY status")
+        return {status: int(n) for status, n in rows}
+
+    def series(self, run_id: str) -> dict[str, npt.NDArray[np.float64]] | None:
+        """``time`` and every metric series of a run, or None when it has no results yet."""
+        return self._blob("series", run_id)
+
+    def trajectory(self, run_id: str) -> dict[str, npt.NDArray[Any]] | None:
+        """``time``, ``pos`` (T, N, 3), ``vel`` (T, N, 3) and ``colours`` (N,), or None."""
+        return self._blob("trajectories", run_id)
+
+    def _blob(self, table: str, run_id: str) -> dict[str, npt.NDArray[Any]] | None:
+        row = (
+            self._conn().execute(f"SELECT data FROM {table} WHERE run_id = ?", (run_id,)).fetchone()
+        )
+        if row is None:
+            return None
+        with np.load(io.BytesIO(row[0])) as data:
+            return {name: data[name] for name in data.files}
+
+    def load_record(self, run_id: str) -> RunRecord:
+        """The run rebuilt as a :class:`RunRecord`; KeyError when it has no results."""
+        run = self.get(run_id)
+        series = self.series(run_id)
+        trajectory = self.trajectory(run_id)
+        if run is None or series is None or trajectory is None:
+            raise KeyError(f"no run {run_id!r} with results")
+        time_ = series.pop("time")
+        totals = {k: (math.nan if v is None else v) for k, v in (run["totals"] or {}).items()}
+        return RunRecord(
+            config=run["config"],
+            time=time_,
+            series=series,
+            pos=trajectory["pos"],
+            vel=trajectory["vel"],
+            colours=trajectory["colours"],
+            totals=totals,
+            status=run["status"],
+            steps=run["steps"] or 0,
+            wall_seconds=run["wall_seconds"] or 0.0,
+            version=run["version"] or "",
+        )
+
+    def save_record(self, record: RunRecord, *, source: str = "live") -> str:
+        """Store a record made outside the run manager (the live simulation) as a ``done``
+        run; return its id."""
+        run_id = new_run_id()
+        self.create(NewRun(run_id, record.config, source=source, status="running"))
+        self.finish(run_id, RunResult.from_record(record, status="done"))
+        return run_id
+
+
+def new_run_id() -> str:
+    """A fresh run id (32 hex digits)."""
+    return uuid.uuid4().hex
+
+
+def _npz(**arrays: npt.NDArray[Any]) -> bytes:
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def _finite_dict(values: Mapping[str, float]) -> dict[str, float | None]:
+    return {k: (float(v) if math.isfinite(v) else None) for k, v in values.items()}

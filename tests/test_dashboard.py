@@ -1,0 +1,102 @@
+"""The dashboard in headless Chromium: launch a run from the form and see its charts."""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import threading
+import time
+
+import pytest
+import uvicorn
+
+from server.api import create_app
+from server.settings import Settings
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+pytestmark = pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs chromium")
+
+
+@pytest.fixture
+def dashboard_url(tmp_path):
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    settings = Settings(db_path=tmp_path / "runs.sqlite3", viewer_url="http://viewer.test/")
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_config=None)
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    while not server.started:
+        time.sleep(0.02)
+    yield f"http://127.0.0.1:{port}/"
+    server.should_exit = True
+    thread.join(30)
+
+
+@pytest.fixture
+def page():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        context = browser.new_page()
+        yield context
+        browser.close()
+
+
+def test_launch_a_run_and_see_its_charts(dashboard_url, page):
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.goto(dashboard_url)
+    page.select_option("select[name=preset]", "paper_vasarhelyi")
+    page.fill("input[name='swarm.nb_agents']", "6")
+    page.fill("input[name='sim.end_time']", "2")
+    page.click("#launch-button")
+    page.wait_for_url("**/#/runs/*")
+    page.wait_for_selector(".status.done", timeout=60_000)
+    order = page.wait_for_selector("svg[data-chart=order] path.series", timeout=20_000)
+    assert order.get_attribute("d").count("L") > 5
+    assert page.locator("svg[data-chart=distance] polygon.band").count() >= 1
+    assert page.locator("svg[data-chart=speed] line.ref").count() == 2
+    run_id = page.url.rsplit("/", 1)[1]
+    link = page.locator("#viewer-link")
+    assert link.get_attribute("href") == f"http://viewer.test/?run={run_id}"
+    assert "6" in page.inner_text("main")
+    assert not errors
+
+
+def test_bad_override_shows_the_field_and_compare_two_runs(dashboard_url, page):
+    page.goto(dashboard_url)
+    page.fill("textarea[name=extra]", "sim.end_time=-3")
+    page.click("#launch-button")
+    error = page.wait_for_selector("#launch-error:has-text('sim.end_time')", timeout=15_000)
+    assert "greater than 0" in error.inner_text()
+    for agents in ("4", "5"):
+        page.goto(dashboard_url)
+        page.select_option("select[name=preset]", "open_sky")
+        page.fill("input[name='sim.end_time']", "1")
+        page.fill("input[name='swarm.nb_agents']", agents)
+        page.click("#launch-button")
+        page.wait_for_url("**/#/runs/*")
+        page.wait_for_selector("svg[data-chart=order]", timeout=60_000)
+    page.goto(dashboard_url)
+    page.wait_for_selector("#runs tbody tr:nth-child(2)")
+    page.locator("#runs tbody input[type=checkbox]").nth(0).check()
+    page.locator("#runs tbody input[type=checkbox]").nth(1).check()
+    page.click("text=Compare selected")
+    page.wait_for_selector("svg[data-chart=speed] path.series")
+    assert page.locator("svg[data-chart=distance] polygon.band").count() >= 2
+    assert page.locator("svg[data-chart=order] path.series").count() == 2
