@@ -60,6 +60,7 @@ def run_serve(args: argparse.Namespace) -> int:
     session = LiveSession(load_config(args.preset), speed=1.0, playing=True)
     app = create_app(settings, live=session)
     viewer = _start_viewer(session, settings, app.state.store)
+    app.state.viewer = viewer
     session.start()
     server = uvicorn.Server(
         uvicorn.Config(

@@ -383,12 +383,19 @@ def _deep_copy(data: Mapping[str, Any]) -> dict[str, Any]:
     return {k: _deep_copy(v) if isinstance(v, Mapping) else v for k, v in data.items()}
 
 
-def preset_names() -> list[str]:
-    """Names of the presets shipped in the ``presets`` package."""
+def preset_names(kind: Literal["swarm", "mission", "all"] = "swarm") -> list[str]:
+    """Names of the presets shipped in the ``presets`` package.
+
+    ``kind``: swarm runs (this module's Config), single-drone missions (files with a
+    ``[mission]`` table, see ``sim.mission``), or both.
+    """
     folder = resources.files("presets")
-    return sorted(
+    names = sorted(
         p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
     )
+    if kind == "all":
+        return names
+    return [n for n in names if ("mission" in read_preset(n)) == (kind == "mission")]
 
 
 def read_preset(name_or_path: str | Path) -> dict[str, Any]:
@@ -402,7 +409,7 @@ def read_preset(name_or_path: str | Path) -> dict[str, Any]:
 
 def _preset_text(name_or_path: str | Path) -> tuple[str, str]:
     name = str(name_or_path)
-    if name in preset_names():
+    if name in preset_names("all"):
         return resources.files("presets").joinpath(f"{name}.toml").read_text("utf-8"), name
     path = Path(name)
     if path.suffix == ".toml" or path.exists():
@@ -411,7 +418,7 @@ def _preset_text(name_or_path: str | Path) -> tuple[str, str]:
         except (OSError, UnicodeDecodeError) as err:
             raise ConfigError(f"{path}: cannot read ({err})") from None
     raise ConfigError(
-        f"unknown preset {name!r}; known presets: {', '.join(preset_names())} "
+        f"unknown preset {name!r}; known presets: {', '.join(preset_names('all'))} "
         "(or give a path to a .toml file)"
     )
 
@@ -425,6 +432,10 @@ def load_config(
     ``overrides`` is a mapping ``{"swarm.nb_agents": 25}`` or strings ``"swarm.nb_agents=25"``.
     """
     data = read_preset(preset) if preset is not None else {}
+    if "mission" in data:
+        raise ConfigError(
+            f"{preset}: a single-drone mission, not a swarm run (see sim.mission.load_mission)"
+        )
     if overrides is not None and not isinstance(overrides, Mapping):
         overrides = dict(parse_override(item) for item in overrides)
     if overrides:

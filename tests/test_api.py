@@ -81,7 +81,7 @@ def test_post_queues_and_the_run_finishes(client):
     assert run["real_time_factor"] > 0 and run["wall_seconds"] > 0
     assert set(run["summary"]) == set(METRIC_NAMES)
     assert 0 < run["summary"]["order"]["mean"] <= 1
-    assert run["viewer_url"] == f"http://127.0.0.1:8080/?run={body['id']}"
+    assert run["viewer_url"] == "http://127.0.0.1:8080/"
     assert run["finished_at"] >= run["started_at"] >= run["created_at"]
 
 
@@ -460,3 +460,35 @@ def test_live_run_saved_as_a_run(live_client):
 def test_live_endpoints_without_a_live_simulation_are_404(client):
     assert client.get("/api/live").status_code == 404
     assert client.post("/api/live/play").status_code == 404
+
+
+def test_analysis_data_of_a_run(client):
+    run_id = post(client, SHORT).json()["id"]
+    wait_for(client, run_id, ("done",))
+    data = client.get(f"/api/runs/{run_id}/analysis", params={"max_points": 50}).json()
+    assert data["references"]["d_ref"] == 25 and data["references"]["collision_distance"] == 1
+    assert len(data["trajectories"]) == 5 and len(data["cylinders"]) == 14
+    assert data["series"]["order"][0] is None  # at rest at t = 0: undefined, sent as null
+    assert client.get("/api/runs/nope/analysis").status_code == 404
+    assert client.get(f"/api/runs/{run_id}/analysis?max_points=1").status_code == 422
+
+
+def test_open_in_viewer(client):
+    run_id = post(client, SHORT).json()["id"]
+    wait_for(client, run_id, ("done",))
+    response = client.post(f"/api/runs/{run_id}/open-in-viewer")
+    assert response.status_code == 409 and "no 3D viewer" in response.json()["detail"]
+
+    class FakeViewer:
+        def __init__(self):
+            self.opened = []
+
+        def open_replay(self, replay):
+            self.opened.append(replay)
+
+    client.app.state.viewer = viewer = FakeViewer()
+    response = client.post(f"/api/runs/{run_id}/open-in-viewer")
+    assert response.status_code == 200
+    assert response.json()["viewer_url"] == "http://127.0.0.1:8080/"
+    assert viewer.opened[0].pos.shape == (11, 5, 3)
+    assert client.post("/api/runs/nope/open-in-viewer").status_code == 404

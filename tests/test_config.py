@@ -55,7 +55,8 @@ def test_defaults_are_swarmlabs():
 def test_every_preset_loads_and_paper_presets_match_the_use_case():
     names = preset_names()
     files = sorted(p.stem for p in (Path(__file__).parents[1] / "presets").glob("*.toml"))
-    assert names == files
+    assert preset_names("all") == files
+    assert sorted(names + preset_names("mission")) == files
     for name in names:
         load_config(name)
     for name, algorithm in (

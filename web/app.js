@@ -184,7 +184,7 @@ async function runView(id) {
     h("span", {}, "real-time factor ", h("b", {}, fmt(run.real_time_factor))),
     h("span", {}, "version ", h("b", {}, run.version || "–")), h("span", {}, "created ", h("b", {}, when(run.created_at))));
   const links = h("div", { class: "toolbar" },
-    h("a", { href: run.viewer_url, target: "_blank", id: "viewer-link" }, "Open in 3D viewer"),
+    viewerLink(run, "Open in 3D viewer", "viewer-link"),
     ["csv", "npz", "json"].map((f) => h("a", { href: `/api/runs/${id}/export?format=${f}` }, `export ${f}`)),
     h("button", { class: "plain", onclick: async () => {
       await api(`/api/runs/${id}`, { method: "DELETE" }).catch((e) => alert(e.message));
@@ -221,8 +221,23 @@ async function compareView(a, b) {
       h("b", { style: `color:${COLORS[k]}` }, `${"AB"[k]}: `),
       h("a", { href: `#/runs/${run.id}` }, run.title || run.preset || run.id.slice(0, 8)),
       ` (${run.algorithm}, ${run.nb_agents} agents) `,
-      h("a", { href: run.viewer_url, target: "_blank" }, "3D viewer"))))), charts);
+      viewerLink(run, "3D viewer"))))), charts);
   fig7(charts, runs, series);
+}
+
+// The viewer shows the run once the server has switched it to a replay of it.
+function viewerLink(run, text, id = null) {
+  return h("a", { href: run.viewer_url, target: "_blank", id, onclick: async (event) => {
+    event.preventDefault();
+    const tab = window.open("", "_blank");
+    try {
+      const { viewer_url: url } = await api(`/api/runs/${run.id}/open-in-viewer`, { method: "POST" });
+      if (tab) tab.location = url; else location.href = url;
+    } catch (err) {
+      if (tab) tab.close();
+      alert(err.message);
+    }
+  } }, text);
 }
 
 // ------------------------------------------------------------------ routing

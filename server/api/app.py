@@ -64,6 +64,7 @@ def create_app(settings: Settings | None = None, *, live: LiveSession | None = N
     app.state.settings = settings
     app.state.store = store
     app.state.live = live
+    app.state.viewer = None  # swarmlab serve puts its 3D viewer here
     install_error_handlers(app)
     guarded = [Depends(require_token)]
     for module in (runs, presets, live_routes, health):

@@ -127,7 +127,8 @@ def get_run(
     run["real_time_factor"] = wall / sim_seconds if sim_seconds and wall is not None else None
     run["metrics_url"] = str(request.url_for("get_metrics", run_id=run_id))
     run["trajectory_url"] = str(request.url_for("get_trajectory", run_id=run_id))
-    run["viewer_url"] = f"{settings.resolved_viewer_url}?run={run_id}"
+    run["viewer_url"] = settings.resolved_viewer_url
+    run["analysis_url"] = str(request.url_for("get_analysis", run_id=run_id))
     return run
 
 
@@ -189,6 +190,45 @@ def get_trajectory(
     )
 
 
+@router.get("/{run_id}/analysis")
+def get_analysis(
+    run_id: str, store: StoreDep, max_points: Annotated[int, Query(ge=2, le=100_000)] = 2000
+) -> Response:
+    """The data of SwarmLab's offline analysis plots (``swarmlab plot``): series, reference
+    lines (d_ref, 2 r_coll, r, v_ref, max_v, max_a), top-view trajectories [east, north] and
+    cylinders; NaN is null."""
+    from server.plots import analysis_data
+
+    return json_response(analysis_data(_record(store, run_id), max_points=max_points))
+
+
+@router.post("/{run_id}/open-in-viewer")
+def open_in_viewer(
+    run_id: str, request: Request, store: StoreDep, settings: SettingsDep
+) -> dict[str, str]:
+    """Replay run ``run_id`` in this server's 3D viewer (every open browser switches to it);
+    returns the viewer's URL."""
+    viewer = getattr(request.app.state, "viewer", None)
+    if viewer is None:
+        raise HTTPException(409, "this server runs no 3D viewer (start it with 'swarmlab serve')")
+    record = _record(store, run_id)
+    if not record.pos.shape[0]:
+        raise HTTPException(409, f"run {run_id} kept no trajectory (sim.record_trajectory off)")
+    from server.viewer import Replay
+
+    viewer.open_replay(Replay(record, f"run {run_id}"))
+    return {"viewer_url": settings.resolved_viewer_url}
+
+
+def _record(store: StoreDep, run_id: str) -> Any:
+    run = _get(store, run_id)
+    _require_results(run)
+    try:
+        return store.load_record(run_id)
+    except KeyError:
+        raise HTTPException(404, f"run {run_id} has no results ({run['status']})") from None
+
+
 @router.get(
     "/{run_id}/export",
     response_class=Response,
@@ -198,12 +238,7 @@ def export_run(
     run_id: str, store: StoreDep, format: Literal["csv", "npz", "json"] = "csv"
 ) -> Response:
     """The files of ``swarmlab run --out``: metrics.csv, trajectory.npz or config.json."""
-    run = _get(store, run_id)
-    _require_results(run)
-    try:
-        record = store.load_record(run_id)
-    except KeyError:
-        raise HTTPException(404, f"run {run_id} has no results ({run['status']})") from None
+    record = _record(store, run_id)
     name, media = EXPORT_FILES[format]
     with tempfile.TemporaryDirectory(prefix="swarmlab-export-") as folder:
         write_run_folder(record, Path(folder))
