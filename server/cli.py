@@ -74,7 +74,9 @@ def _parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_cmd_run)
 
     plot = sub.add_parser("plot", help="SwarmLab's offline analysis plots of a run")
-    plot.add_argument("run", help="a run folder (swarmlab run --out), or a preset/TOML to run")
+    plot.add_argument(
+        "run", help="a run folder (swarmlab run --out), a stored run id, or a preset/TOML to run"
+    )
     plot.add_argument(
         "--set",
         dest="overrides",
@@ -88,8 +90,8 @@ def _parser() -> argparse.ArgumentParser:
     plot.set_defaults(func=_cmd_plot)
 
     compare = sub.add_parser("compare", help="the paper's Fig. 7 for two runs")
-    compare.add_argument("first", help="run folder, or preset/TOML to run")
-    compare.add_argument("second", help="run folder, or preset/TOML to run")
+    compare.add_argument("first", help="run folder, stored run id, or preset/TOML to run")
+    compare.add_argument("second", help="run folder, stored run id, or preset/TOML to run")
     compare.add_argument("--out", type=Path, default=Path("comparison.png"), help="PNG file")
     compare.set_defaults(func=_cmd_compare)
 
@@ -160,13 +162,34 @@ def _run_with_progress(simulation: Simulation, *, quiet: bool) -> RunRecord:
 
 
 def resolve_run(source: str, overrides: Sequence[str] = (), *, quiet: bool = False) -> RunRecord:
-    """A finished run from a run folder, or by running a preset or TOML file first."""
+    """A finished run: a run folder, a run id of the store (``SWARMLAB_DB_PATH``), or a
+    preset or TOML file run first (with ``overrides``)."""
     path = Path(source)
     if path.is_dir():
         from server.export import read_run_folder
 
         return read_run_folder(path)
+    if path.suffix != ".toml" and source not in preset_names("all"):
+        stored = _stored_record(source)
+        if stored is not None:
+            return stored
     return _run_with_progress(Simulation(load_config(source, overrides)), quiet=quiet)
+
+
+def _stored_record(run_id: str) -> RunRecord | None:
+    from server.settings import Settings
+    from server.store import RunStore
+
+    db_path = Settings().db_path
+    if not db_path.exists():
+        return None
+    store = RunStore(db_path)
+    try:
+        return store.load_record(run_id)
+    except KeyError:
+        return None
+    finally:
+        store.close()
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:

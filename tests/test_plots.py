@@ -69,3 +69,16 @@ def test_cli_plot_compare_and_bench_plot(records, tmp_path, capsys):
     lines = out.with_suffix(".csv").read_text().splitlines()
     assert lines[0].startswith("# ") and "cores" in lines[0]
     assert lines[1].startswith("algorithm,dynamics,agents") and len(lines) == 6
+
+
+def test_plot_a_run_of_the_store(records, tmp_path, monkeypatch):
+    from server.store import RunStore
+
+    db = tmp_path / "runs.sqlite3"
+    store = RunStore(db)
+    run_id = store.save_record(records["olfati_saber"])
+    store.close()
+    monkeypatch.setenv("SWARMLAB_DB_PATH", str(db))
+    assert main(["plot", run_id, "--out", str(tmp_path / "p")]) == 0
+    assert is_png(tmp_path / "p" / "speed.png")
+    assert main(["plot", "no-such-run-or-preset"]) == 2
