@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from sim.config import ConfigError, load_config, preset_names, read_preset
+from sim.mission import load_mission
 from sim.record import RunRecord
 from sim.simulation import Simulation, SimulationDiverged
 
@@ -128,6 +129,12 @@ def load_plugins(names: Sequence[str]) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from sim.mission import is_mission_preset
+
+    if is_mission_preset(args.preset):
+        from server.mission_cli import run_mission_command
+
+        return run_mission_command(args.preset, args.overrides, args.out, args.quiet)
     load_plugins(args.plugin)
     config = load_config(args.preset, args.overrides)
     simulation = Simulation(config)
@@ -241,10 +248,14 @@ def _fmt(value: float) -> str:
 def _cmd_presets(args: argparse.Namespace) -> int:
     if args.name is None:
         for name in preset_names():
-            config = load_config(name)
-            print(f"{name:<24}{config.title}")
+            print(f"{name:<24}{load_config(name).title}")
+        for name in preset_names("mission"):
+            print(f"{name:<24}{load_mission(name).title}  (single drone)")
         return 0
-    load_config(args.name)  # validates
+    if args.name in preset_names("mission"):
+        load_mission(args.name)  # validates
+    else:
+        load_config(args.name)
     print(json.dumps(read_preset(args.name), indent=2))
     return 0
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -45,3 +46,13 @@ def make_input(
 def cylinders(*rows: tuple[float, float, float]) -> World:
     """A world holding only the given cylinders (north, east, radius)."""
     return World(np.array(rows, dtype=float), np.full(len(rows), 100.0), np.zeros((0, 4)), None)
+
+
+def wait_for(predicate: Any, timeout: float = 15.0, poll: float = 0.02) -> bool:
+    """Poll ``predicate()`` until it is true (True) or ``timeout`` seconds pass (False)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(poll)
+    return False

@@ -7,15 +7,7 @@ import pytest
 
 from server.live import LiveSession
 from sim.config import ConfigError, load_config
-
-
-def wait_for(predicate, timeout=10.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
+from tests.helpers import wait_for
 
 
 @pytest.fixture

@@ -1,7 +1,6 @@
 """The viewer against a real viser server on a free port (no browser)."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -14,15 +13,7 @@ from sim.algorithms.olfati_saber import OlfatiSaberParams
 from sim.algorithms.vasarhelyi import VasarhelyiParams
 from sim.config import load_config
 from sim.simulation import run_config
-
-
-def wait_for(predicate, timeout=10.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return False
+from tests.helpers import wait_for
 
 
 @pytest.fixture

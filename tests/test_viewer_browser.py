@@ -15,6 +15,7 @@ from server.live import LiveSession
 from server.viewer import Viewer
 from sim.config import load_config
 from sim.simulation import run_config
+from tests.helpers import wait_for
 
 CHROMIUM = "/usr/bin/chromium"
 playwright = pytest.importorskip("playwright.sync_api")
@@ -23,15 +24,6 @@ pytestmark = [
     pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium"),
 ]
 TIMEOUT = 30_000  # ms
-
-
-def wait_for(predicate, timeout=15.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.fixture(scope="module")

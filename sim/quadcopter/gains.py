@@ -9,8 +9,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 from sim.quadcopter.params import QuadcopterParams
+
+
+class InertiaParams(Protocol):
+    """The inertia :func:`inertia_coefficients` reads [kg m²] (quadcopter or fixed wing)."""
+
+    @property
+    def J_x(self) -> float: ...
+    @property
+    def J_y(self) -> float: ...
+    @property
+    def J_z(self) -> float: ...
+    @property
+    def J_xz(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -53,8 +67,9 @@ class QuadGains:
     theta_max: float
 
 
-def inertia_coefficients(p: QuadcopterParams) -> tuple[float, ...]:
-    """Beard & McLain's Γ0..Γ8 (Γ0 = J_x J_z − J_xz², then Γ1..Γ8), as in param_quadcopter."""
+def inertia_coefficients(p: InertiaParams) -> tuple[float, ...]:
+    """Beard & McLain's Γ0..Γ8 (Γ0 = J_x J_z − J_xz², then Γ1..Γ8), as in param_quadcopter
+    (and, for the fixed wing, spec §26.2)."""
     jx, jy, jz, jxz = p.J_x, p.J_y, p.J_z, p.J_xz
     g = jx * jz - jxz**2
     return (

@@ -17,7 +17,7 @@ values of R v_b and S ω, which is the same arithmetic as integrating all 12 sta
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -25,6 +25,17 @@ import numpy.typing as npt
 from sim.quadcopter.params import QuadcopterParams
 
 Array = npt.NDArray[np.float64]
+
+
+class RigidBodyParams(Protocol):
+    """What :func:`integrate_step` reads (the quadcopter's and the fixed wing's parameters)."""
+
+    @property
+    def mass(self) -> float: ...
+    @property
+    def J_y(self) -> float: ...
+    @property
+    def n_substeps(self) -> int: ...
 
 
 class RigidBodyState(NamedTuple):
@@ -125,7 +136,8 @@ def body_dynamics(
     """
     pr, qr, rr = rates[:, 0], rates[:, 1], rates[:, 2]
     l_, m_, n_ = moment[:, 0], moment[:, 1], moment[:, 2]
-    dv = np.cross(vel_body, rates) + accel
+    u, v, w = vel_body[:, 0], vel_body[:, 1], vel_body[:, 2]
+    dv = np.stack([v * rr - w * qr, w * pr - u * rr, u * qr - v * pr], axis=1) + accel
     dw = np.stack(
         [
             gamma[1] * pr * qr - gamma[2] * qr * rr + gamma[3] * l_ + gamma[4] * n_,
@@ -142,7 +154,7 @@ def integrate_step(
     force: Array,
     moment: Array,
     dt: float,
-    p: QuadcopterParams,
+    p: RigidBodyParams,
     gamma: tuple[float, ...],
 ) -> RigidBodyState:
     """Advance the rigid bodies over ``dt`` with forces and moments held (spec §26.1).

@@ -1,0 +1,1 @@
+"""Single-drone guidance (spec §14): planners, path managers and path followers."""
