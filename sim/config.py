@@ -37,19 +37,16 @@ class ConfigError(ValueError):
     """A configuration problem; the message names the field (``swarm.nb_agents: ...``)."""
 
 
-class SimParams(FrozenModel):
+class TimeParams(FrozenModel):
     """Time keeping (spec §4.1). The loop runs ``round(end_time / dt)`` steps of ``dt``."""
 
     dt: float = param(0.01, "Simulation step", unit="s", gt=0, le=0.1)
     end_time: float = param(120.0, "Simulated duration", unit="s", gt=0, le=86_400)
     seed: int = param(5, "Random seed (initial positions, noise, random maps)", ge=0, le=2**32 - 1)
-    sample_period: float = param(
-        0.1, "Period of recorded metrics and trajectory samples", unit="s", gt=0, le=3600
-    )
-    record_trajectory: bool = param(True, "Keep positions and velocities at every sample")
+    sample_period: float = param(0.1, "Period of recorded samples", unit="s", gt=0, le=3600)
 
     @model_validator(mode="after")
-    def _sample_period_is_whole_steps(self) -> SimParams:
+    def _sample_period_is_whole_steps(self) -> TimeParams:
         ratio = self.sample_period / self.dt
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError(
@@ -69,6 +66,12 @@ class SimParams(FrozenModel):
     def steps_per_sample(self) -> int:
         """Steps between two recorded samples."""
         return round(self.sample_period / self.dt)
+
+
+class SimParams(TimeParams):
+    """Time keeping of a swarm run, and whether trajectories are recorded."""
+
+    record_trajectory: bool = param(True, "Keep positions and velocities at every sample")
 
 
 class SwarmParams(FrozenModel):

@@ -25,6 +25,7 @@ from sim._params import FrozenModel, param
 from sim.config import (
     ConfigError,
     MapParams,
+    TimeParams,
     apply_overrides,
     format_validation_error,
     parse_override,
@@ -44,36 +45,14 @@ WING_MAP_WIDTH = 4000.0
 """SwarmLab's map width for the fixed wing [m] (the quadcopter's is MapParams' 300 m)."""
 
 
-class MissionSimParams(FrozenModel):
-    """Time keeping: ``round(end_time / dt)`` steps; a sample every ``sample_period``."""
+class MissionSimParams(TimeParams):
+    """Time keeping of a mission: ``round(end_time / dt)`` steps; a sample every
+    ``sample_period``."""
 
-    dt: float = param(0.01, "Simulation step", unit="s", gt=0, le=0.1)
-    end_time: float = param(100.0, "Simulated duration (GUI Drone's default)", unit="s", gt=0,
-                            le=86_400)  # fmt: skip
+    end_time: float = param(
+        100.0, "Simulated duration (GUI Drone's default)", unit="s", gt=0, le=86_400
+    )
     seed: int = param(5, "Random seed (start position, RRT, wind)", ge=0, le=2**32 - 1)
-    sample_period: float = param(0.1, "Period of the recorded states", unit="s", gt=0, le=3600)
-
-    @model_validator(mode="after")
-    def _sample_period_is_whole_steps(self) -> MissionSimParams:
-        ratio = self.sample_period / self.dt
-        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-            raise ValueError(
-                f"sample_period ({self.sample_period} s) must be a whole number of steps "
-                f"of dt ({self.dt} s)"
-            )
-        if self.end_time < self.dt:
-            raise ValueError("end_time must be at least one step dt")
-        return self
-
-    @property
-    def n_steps(self) -> int:
-        """Number of steps of the run."""
-        return round(self.end_time / self.dt)
-
-    @property
-    def steps_per_sample(self) -> int:
-        """Steps between two recorded samples."""
-        return round(self.sample_period / self.dt)
 
 
 class MissionParams(FrozenModel):
