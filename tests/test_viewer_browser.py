@@ -110,3 +110,21 @@ def test_a_stored_run_replays(page_and_viewer, tmp_path):
     assert wait_for(lambda: viewer.scene.drones.batched_positions.shape[0] == 8)
     start = viewer.replay_time
     assert wait_for(lambda: viewer.replay_time > start + 0.5)
+
+
+def test_fly_mission_shows_the_drone_and_its_time_advances(page_and_viewer):
+    page, viewer = page_and_viewer
+    page.get_by_role("tab", name="Drone").click()
+    duration = input_of(page, "Duration")
+    duration.fill("4")
+    duration.press("Enter")
+    assert wait_for(lambda: viewer.gui.drone.form.config.sim.end_time == 4.0)
+    page.get_by_role("button", name="Fly mission").click()
+    assert wait_for(lambda: viewer.mission is not None, 30)
+    page.get_by_text("(RTF", exact=False).wait_for(timeout=TIMEOUT)
+    start = viewer.replay_time
+    assert wait_for(lambda: viewer.replay_time > start + 0.5)
+    time.sleep(2.0)
+    canvas = page.locator("canvas").first
+    pixels = iio.imread(canvas.screenshot(), extension=".png")[..., :3].reshape(-1, 3)
+    assert pixels.std() > 10 and len(np.unique(pixels // 16, axis=0)) > 20

@@ -66,7 +66,7 @@ def config_value(config: Config, key: str) -> Any:
     return value
 
 
-def _bounds(info: FieldInfo) -> tuple[float, float, bool, bool]:
+def field_bounds(info: FieldInfo) -> tuple[float, float, bool, bool]:
     """(low, high, low exclusive, high exclusive); +-inf when unbounded."""
     low, high, low_open, high_open = -math.inf, math.inf, False, False
     for meta in info.metadata:
@@ -161,7 +161,7 @@ class ControlSet:
         value: Any,
         optional: bool,
     ) -> None:
-        low, high, low_open, high_open = _bounds(info)
+        low, high, low_open, high_open = field_bounds(info)
         if key in SLIDER_RANGES:
             (low, high), low_open, high_open = SLIDER_RANGES[key], False, False
         shown = value if value is not None else (info.default if info.default is not None else 1)
@@ -239,7 +239,7 @@ class ControlSet:
                 return
             value = control.read()
             current = self.pending.get(control.key, config_value(self._session.config, control.key))
-            if _same(value, current):
+            if same_value(value, current):
                 return
             try:
                 if control.live:
@@ -279,7 +279,7 @@ class ControlSet:
                 if key in self.pending:
                     continue
                 value = config_value(config, key)
-                if not _same(control.read(), value):
+                if not same_value(control.read(), value):
                     self._display(control, value)
 
 
@@ -291,9 +291,10 @@ def _cast(value: float, integer: bool) -> float | int:
     return int(value) if integer else float(value)
 
 
-def _same(a: Any, b: Any) -> bool:
+def same_value(a: Any, b: Any) -> bool:
+    """Equal values, numbers within rounding, sequences element by element."""
     if isinstance(a, float | int) and isinstance(b, float | int):
         return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
     if isinstance(a, tuple | list) and isinstance(b, tuple | list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+        return len(a) == len(b) and all(same_value(x, y) for x, y in zip(a, b, strict=True))
     return a == b

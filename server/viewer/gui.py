@@ -1,14 +1,16 @@
 """The GUI panels: Simulation on top, then tabs Swarm, Algorithm, View, Plots, Replay, Drone.
 
 Panels follow SwarmLab's GUIs (spec §18): the swarm GUI's controls (Swarm tab), every gain of
-both algorithms (Algorithm tab), and the drone GUI (Drone tab), whose guidance, path and wind
-choices have no engine behind them yet and are shown disabled. The GUI is shared: every browser
-sees and edits the same controls.
+both algorithms (Algorithm tab), and the drone GUI (Drone tab: fly a single-drone mission and
+replay it with its state plots). One player shows replays: the Replay and Drone tabs' playing
+and speed controls mirror each other. The GUI is shared: every browser sees and edits the same
+controls.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -17,7 +19,8 @@ import viser
 
 from server.viewer.colours import COLOUR_MODES
 from server.viewer.controls import ControlSet
-from server.viewer.plots import DroneInspector, Plots
+from server.viewer.mission import MissionForm
+from server.viewer.plots import DroneInspector, MissionPlots, Plots
 from sim.algorithms.olfati_saber import OlfatiSaberParams
 from sim.algorithms.vasarhelyi import VasarhelyiParams
 from sim.config import MapParams, QuirkParams, SimParams, SwarmParams
@@ -60,6 +63,20 @@ MAP_RESTART = (
     "arena_enabled",
 )
 SIM_RESTART = ("end_time", "seed")
+REPLAY_RATES = ("0.5x", "1x", "2x", "5x", "10x", "20x")
+
+
+@dataclass
+class DroneTab:
+    """The Drone tab's handles: the mission form, its run and its replay."""
+
+    form: MissionForm
+    fly: viser.GuiButtonHandle
+    cancel: viser.GuiButtonHandle
+    progress: viser.GuiProgressBarHandle
+    status: viser.GuiMarkdownHandle
+    scrubber: viser.GuiSliderHandle[float]
+    plots: MissionPlots
 
 
 @dataclass
@@ -78,6 +95,7 @@ class Gui:
     replay_status: viser.GuiMarkdownHandle
     scrubber: viser.GuiSliderHandle[float]
     replay_play: viser.GuiCheckboxHandle
+    drone: DroneTab
 
 
 def orientation_to_u_ref(degrees: float) -> tuple[float, float, float]:
@@ -155,8 +173,8 @@ def build_gui(viewer: Viewer) -> Gui:
     with tabs.add_tab("Plots", viser.Icon.CHART_LINE):
         plots = Plots(gui)
         inspector = DroneInspector(gui)
-    replay_status, scrubber, replay_play = _add_replay_tab(tabs, viewer)
-    _add_drone_tab(tabs, viewer)
+    replay_status, scrubber, replay_play, rate = _add_replay_tab(tabs, viewer)
+    drone = _add_drone_tab(tabs, viewer, replay_play, rate)
     return Gui(
         controls,
         status,
@@ -170,6 +188,7 @@ def build_gui(viewer: Viewer) -> Gui:
         replay_status,
         scrubber,
         replay_play,
+        drone,
     )
 
 
@@ -224,7 +243,12 @@ def _add_view_tab(tabs: viser.GuiTabGroupHandle, viewer: Viewer) -> viser.GuiNum
 
 def _add_replay_tab(
     tabs: viser.GuiTabGroupHandle, viewer: Viewer
-) -> tuple[viser.GuiMarkdownHandle, viser.GuiSliderHandle[float], viser.GuiCheckboxHandle]:
+) -> tuple[
+    viser.GuiMarkdownHandle,
+    viser.GuiSliderHandle[float],
+    viser.GuiCheckboxHandle,
+    viser.GuiDropdownHandle[str],
+]:
     gui = viewer.server.gui
     has_store = viewer.store is not None
     with tabs.add_tab("Replay", viser.Icon.PLAYER_PLAY):
@@ -240,9 +264,7 @@ def _add_replay_tab(
             "Replay time [s]", min=0.0, max=1.0, step=0.1, initial_value=0.0, disabled=True
         )
         playing = gui.add_checkbox("Replay playing", True)
-        rate = gui.add_dropdown(
-            "Replay speed", ["0.5x", "1x", "2x", "5x", "10x"], initial_value="1x"
-        )
+        rate = gui.add_dropdown("Replay speed", REPLAY_RATES, initial_value="1x")
         live = gui.add_button("Back to live")
         export_viser = gui.add_button(
             "Export .viser recording", hint="The replay, or the live run so far"
@@ -252,29 +274,55 @@ def _add_replay_tab(
     open_run.on_click(lambda e: viewer.open_run(run_id.value, e.client))
     save.on_click(lambda e: viewer.save_live_run(e.client))
     scrubber.on_update(lambda _: viewer.seek(float(scrubber.value)))
-    playing.on_update(lambda _: setattr(viewer, "replay_playing", playing.value))
-    rate.on_update(lambda _: setattr(viewer, "replay_rate", float(rate.value[:-1])))
     live.on_click(lambda _: viewer.close_replay())
     export_viser.on_click(lambda e: viewer.download(e.client, "viser"))
     export_html.on_click(lambda e: viewer.download(e.client, "html"))
-    return status, scrubber, playing
+    return status, scrubber, playing, rate
 
 
-def _add_drone_tab(tabs: viser.GuiTabGroupHandle, viewer: Viewer) -> None:
+def _add_drone_tab(
+    tabs: viser.GuiTabGroupHandle,
+    viewer: Viewer,
+    replay_play: viser.GuiCheckboxHandle,
+    replay_rate: viser.GuiDropdownHandle[str],
+) -> DroneTab:
     gui = viewer.server.gui
     with tabs.add_tab("Drone", viser.Icon.DRONE):
         gui.add_markdown(
-            "SwarmLab's single-drone GUI (spec §18.2). The drone type is the Swarm tab's "
-            "**dynamics**; the engine has no guidance, path planning, wind or gusts yet, so "
-            "these controls are shown disabled."
+            "SwarmLab's single-drone GUI (spec §18.2): pick a mission, change it, fly it. "
+            "The live swarm keeps running; **Back to the live swarm** shows it again."
         )
-        gui.add_dropdown(
-            "Guidance",
-            ["Controller", "Path follower", "Path manager", "Path planner"],
-            disabled=True,
+        form = MissionForm(gui, viewer.notify)
+        fly = gui.add_button("Fly mission", icon=viser.Icon.PLANE_DEPARTURE)
+        cancel = gui.add_button("Cancel", icon=viser.Icon.X, disabled=True)
+        progress = gui.add_progress_bar(0.0, visible=False, animated=True)
+        status = gui.add_markdown("No mission flown yet.")
+        scrubber = gui.add_slider(
+            "Mission time [s]", min=0.0, max=1.0, step=0.1, initial_value=0.0, disabled=True
         )
-        gui.add_dropdown(
-            "Path type", ["Fillet", "Dubins", "StraightRRT"], initial_value="Dubins", disabled=True
-        )
-        gui.add_slider("Wind [%]", min=0, max=100, step=1, initial_value=0, disabled=True)
-        gui.add_slider("Gusts [%]", min=0, max=100, step=1, initial_value=0, disabled=True)
+        playing = gui.add_checkbox("Mission playing", True)
+        rate = gui.add_dropdown("Mission speed", REPLAY_RATES, initial_value="1x")
+        live = gui.add_button("Back to the live swarm")
+        folder = gui.add_folder("Drone state (spec §17.7)")
+    plots = MissionPlots(gui, folder)
+    fly.on_click(lambda e: viewer.fly_mission(form.config, form.name, e.client))
+    cancel.on_click(lambda _: viewer.cancel_mission())
+    scrubber.on_update(lambda _: viewer.seek(float(scrubber.value)))
+    live.on_click(lambda _: viewer.close_replay())
+    _mirror((replay_play, playing), lambda v: setattr(viewer, "replay_playing", v))
+    _mirror((replay_rate, rate), lambda v: setattr(viewer, "replay_rate", float(v[:-1])))
+    return DroneTab(form, fly, cancel, progress, status, scrubber, plots)
+
+
+def _mirror(handles: tuple[viser.GuiInputHandle[Any], ...], apply: Callable[[Any], None]) -> None:
+    """Controls of one setting in two tabs: a change applies and shows in the others."""
+
+    def changed(event: viser.GuiEvent[Any]) -> None:
+        value = event.target.value
+        apply(value)
+        for handle in handles:
+            if handle is not event.target and handle.value != value:
+                handle.value = value
+
+    for handle in handles:
+        handle.on_update(changed)

@@ -50,6 +50,43 @@ def quadcopter() -> Mesh:
     return _mesh([tuple(v) for v in ned_to_viewer(np.array(vertices))], faces)
 
 
+def _box(low: tuple[float, float, float], high: tuple[float, float, float], base: int) -> Mesh:
+    """An axis-aligned box from corner ``low`` to ``high``; face indices start at ``base``."""
+    (x0, y0, z0), (x1, y1, z1) = low, high
+    vertices = [(x, y, z) for z in (z0, z1) for y in (y0, y1) for x in (x0, x1)]
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    faces = [(base + a, base + b, base + c) for a, b, c, d in quads]
+    faces += [(base + a, base + c, base + d) for a, b, c, d in quads]
+    return _mesh(vertices, faces)
+
+
+def fixed_wing() -> Mesh:
+    """A fixed-wing body (fuselage, wing, tailplane, fin), span 2 m, in body axes mapped to ENU.
+
+    Built in forward-right-down body axes like :func:`quadcopter`, so the same attitude
+    conversion orients it.
+    """
+    parts = [
+        ((-0.9, -0.06, -0.06), (0.7, 0.06, 0.06)),  # fuselage, nose forward
+        ((-0.15, -1.0, -0.015), (0.12, 1.0, 0.015)),  # wing
+        ((-0.9, -0.35, -0.01), (-0.72, 0.35, 0.01)),  # tailplane
+        ((-0.9, -0.01, -0.35), (-0.7, 0.01, 0.0)),  # fin, up is -z
+    ]
+    vertices: list[npt.NDArray[np.float32]] = []
+    faces: list[npt.NDArray[np.uint32]] = []
+    for low, high in parts:
+        v, f = _box(low, high, 8 * len(vertices))
+        vertices.append(v)
+        faces.append(f)
+    body = ned_to_viewer(np.concatenate(vertices)).astype(np.float32)
+    return body, np.concatenate(faces)
+
+
+def unit_box() -> Mesh:
+    """A box of half-width 1 and height 1 standing on z = 0."""
+    return _box((-1.0, -1.0, 0.0), (1.0, 1.0, 1.0), 0)
+
+
 def unit_cylinder(segments: int = 24) -> Mesh:
     """A closed cylinder of radius 1 and height 1 standing on z = 0."""
     angles = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)

@@ -2,12 +2,15 @@
 
 Performance (order, safety, union, connectivity), inter-agent distance over the neighbour pairs
 with d_ref and 2 r_coll, speed with v_ref and max_v, acceleration with max_a, and the state of
-one drone (position and velocity, NED with altitude up).
+one drone of the swarm (position and velocity, NED with altitude up). For a single-drone
+mission, SwarmLab's drone state plotter: position, velocity, acceleration, air data, attitude,
+rates, wind and actuators, true and commanded.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -198,3 +201,144 @@ class DroneInspector:
         self.position.data = (t, pos[:, 0], pos[:, 1], -pos[:, 2])
         speed = np.linalg.norm(vel, axis=1)
         self.velocity.data = (t, vel[:, 0], vel[:, 1], -vel[:, 2], speed)
+
+
+DEG = 180.0 / np.pi
+MISSION_POINTS = 500
+"""Most samples sent per mission chart (longer histories are decimated evenly)."""
+
+
+@dataclass(frozen=True)
+class Trace:
+    """One line of a mission chart: ``scale`` times record column ``column``."""
+
+    label: str
+    column: str
+    colour: int
+    scale: float = 1.0
+    commanded: bool = False
+
+
+def _traces(*rows: tuple[str, str, float], commanded: bool = False) -> tuple[Trace, ...]:
+    return tuple(
+        Trace(label, col, k, scale, commanded) for k, (label, col, scale) in enumerate(rows)
+    )
+
+
+def mission_charts(drone: str) -> list[tuple[str, tuple[Trace, ...]]]:
+    """SwarmLab's drone state plotter (spec §17.7) for ``drone``: (title, traces) per chart.
+
+    Commanded traces are dashed in the colour of their true trace.
+    """
+    wing = drone == "fixed_wing"
+    velocity = _traces(("v_n", "vn", 1.0), ("v_e", "ve", 1.0), ("v_h", "vd", -1.0))
+    if not wing:
+        velocity += _traces(
+            ("v_n cmd", "vn_c", 1.0), ("v_e cmd", "ve_c", 1.0), ("v_h cmd", "vd_c", -1.0),
+            commanded=True,
+        )  # fmt: skip
+    heading = ("χ", "chi") if wing else ("ψ", "psi")
+    attitude = (
+        Trace("φ", "phi", 0, DEG),
+        Trace("φ cmd", "phi_c", 0, DEG, True),
+        Trace("θ", "theta", 1, DEG),
+        Trace("θ cmd", "theta_c", 1, DEG, True),
+        Trace(heading[0], heading[1], 2, DEG),
+        Trace(f"{heading[0]} cmd", f"{heading[1]}_c", 2, DEG, True),
+    )
+    airspeed = (Trace("Va", "Va", 0),) + ((Trace("Va cmd", "Va_c", 0, 1.0, True),) if wing else ())
+    charts = [
+        (
+            "Position [m]",
+            (
+                *_traces(("p_n", "pn", 1.0), ("p_e", "pe", 1.0), ("h", "h", 1.0)),
+                Trace("h cmd", "h_c", 2, 1.0, True),
+            ),
+        ),
+        ("Velocity [m/s]", velocity),
+        (
+            "Acceleration [m/s²]",
+            _traces(("a_n", "an", 1.0), ("a_e", "ae", 1.0), ("a_d", "ad", 1.0)),
+        ),
+        ("Air data: airspeed [m/s]", airspeed),
+        ("Air data: α, β [deg]", _traces(("α", "alpha", DEG), ("β", "beta", DEG))),
+        ("Attitude [deg]", attitude),
+        ("Angle rates [deg/s]", _traces(("p", "p", DEG), ("q", "q", DEG), ("r", "r", DEG))),
+        (
+            "Wind at the drone [m/s]",
+            _traces(("w_n", "wn", 1.0), ("w_e", "we", 1.0), ("w_d", "wd", 1.0)),
+        ),
+    ]
+    if wing:
+        charts += [
+            ("Actuators: surfaces [deg]",
+             _traces(("δe", "delta_e", DEG), ("δa", "delta_a", DEG), ("δr", "delta_r", DEG))),
+            ("Actuators: throttle δt [0, 1]", _traces(("δt", "delta_t", 1.0))),
+        ]  # fmt: skip
+    else:
+        motors = tuple((f"δ{i}", f"delta_{i}", 1.0) for i in range(1, 5))
+        charts.append(("Actuators: motors [0, 1]", _traces(*motors)))
+    return charts
+
+
+def _trace_series(traces: tuple[Trace, ...]) -> tuple[up.Series, ...]:
+    out = [up.Series(label="t [s]")]
+    for trace in traces:
+        colour = COLOURS[trace.colour % len(COLOURS)]
+        dash = [6, 4] if trace.commanded else None
+        out.append(up.Series(label=trace.label, stroke=colour, width=1 if dash else 2, dash=dash))
+    return tuple(out)
+
+
+class MissionPlots:
+    """The state plots of a mission's drone, in ``folder``, up to the replay's current sample.
+
+    Args:
+        gui: the GUI API; folder: the (empty) folder the charts go into.
+    """
+
+    def __init__(self, gui: viser.GuiApi, folder: viser.GuiFolderHandle) -> None:
+        self._gui = gui
+        self._folder = folder
+        self._drone: str | None = None
+        self.charts: dict[str, Any] = {}
+        self._time = np.zeros(0)
+        self._data: dict[str, list[FloatArray]] = {}
+        self._shown = -1
+
+    def build(self, drone: str, time: FloatArray, states: Mapping[str, FloatArray]) -> None:
+        """Show a new mission: its charts (made again when the drone type changes) and data."""
+        specs = mission_charts(drone)
+        if drone != self._drone:
+            for handle in self.charts.values():
+                handle.remove()
+            self.charts = {}
+            empty = np.zeros(0)
+            with self._folder:
+                for title, traces in specs:
+                    self.charts[title] = self._gui.add_uplot(
+                        data=tuple(empty for _ in range(len(traces) + 1)),
+                        series=_trace_series(traces),
+                        title=title,
+                        aspect=1.6,
+                        scales={"x": up.Scale(time=False, auto=True)},
+                        legend=up.Legend(show=True),
+                    )
+            self._drone = drone
+        nan = np.full(len(time), np.nan)
+        self._time = np.asarray(time, dtype=np.float64)
+        self._data = {
+            title: [t.scale * np.asarray(states.get(t.column, nan)) for t in traces]
+            for title, traces in specs
+        }
+        self._shown = -1
+
+    def show(self, k: int) -> None:
+        """Send the samples 0..k (decimated to at most ``MISSION_POINTS``)."""
+        if k == self._shown or not self._data:
+            return
+        self._shown = k
+        index = np.unique(np.linspace(0, k, min(k + 1, MISSION_POINTS)).round().astype(int))
+        t = self._time[index]
+        for title, columns in self._data.items():
+            self.charts[title].data = (t, *(c[index] for c in columns))

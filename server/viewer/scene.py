@@ -26,6 +26,8 @@ OBSTACLE_COLOUR = (150, 160, 175)
 LINK_COLOUR = (120, 120, 120)
 TRAIL_WALL_PERIOD = 0.2
 """Shortest wall time between two wake updates sent to the browsers [s]."""
+DEFAULT_FAR = 1000.0
+"""viser's far clipping distance of the camera [m], enough for swarm scenes."""
 
 
 @dataclass
@@ -49,6 +51,70 @@ class SceneOptions:
     follow: bool = False
     selected: int = 0
     marker_size: float = 4.0
+
+
+def add_ground(server: viser.ViserServer, centre_ne: npt.ArrayLike, size: float) -> None:
+    """A ground grid ``size`` [m] wide centred on ``centre_ne`` (north, east) [m]."""
+    north, east = (float(c) for c in np.asarray(centre_ne)[:2])
+    server.scene.add_grid(
+        "/ground",
+        width=size,
+        height=size,
+        cell_size=size / 30,
+        section_size=size / 6,
+        position=(east, north, 0.0),
+        infinite_grid=False,
+        fade_distance=size * 3,
+    )
+
+
+def add_buildings(
+    scene: viser.SceneApi,
+    name: str,
+    footprints: FloatArray,
+    heights: FloatArray,
+    *,
+    shape: str = "cylinder",
+) -> None:
+    """Buildings standing on the ground as one batched mesh.
+
+    Args:
+        footprints: (M, 3) north, east [m] and radius (cylinders) or half-width (boxes) [m].
+        heights: (M,) heights [m]; shape: "cylinder" or "box".
+    """
+    vertices, faces = meshes.unit_box() if shape == "box" else meshes.unit_cylinder()
+    n = len(footprints)
+    scene.add_batched_meshes_simple(
+        name,
+        vertices,
+        faces,
+        batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
+        batched_positions=np.stack([footprints[:, 1], footprints[:, 0], np.zeros(n)], axis=1),
+        batched_scales=np.stack([footprints[:, 2], footprints[:, 2], heights], axis=1),
+        batched_colors=OBSTACLE_COLOUR,
+        opacity=0.75,
+        lod="off",
+        flat_shading=False,
+        cast_shadow=False,
+        receive_shadow=False,
+    )
+
+
+def look_at_from_south(server: viser.ViserServer, centre: FloatArray, distance: float) -> None:
+    """Set the camera of new browsers to look at ``centre`` (viewer frame) from the south."""
+    view = np.array([-0.2, -0.6, 1.0]) / np.linalg.norm([-0.2, -0.6, 1.0])
+    server.initial_camera.look_at = tuple(centre)
+    server.initial_camera.position = tuple(centre + distance * view)
+    server.initial_camera.up = (0.0, 0.0, 1.0)
+
+
+def point_cameras(server: viser.ViserServer) -> None:
+    """Move every connected browser's camera to the camera of new browsers."""
+    camera = server.initial_camera
+    for client in server.get_clients().values():
+        client.camera.far = camera.far
+        client.camera.position = camera.position  # moves look_at along: set it after
+        client.camera.look_at = camera.look_at
 
 
 class SwarmScene:
@@ -111,11 +177,7 @@ class SwarmScene:
         self._label = scene.add_label("/selected/label", "", font_screen_scale=0.8)
         centre = pos.mean(axis=0)
         extent = float(np.ptp(pos, axis=0).max()) if len(pos) > 1 else 10.0
-        distance = max(extent * 2.5, 80.0)
-        view = np.array([-0.2, -0.6, 1.0]) / np.linalg.norm([-0.2, -0.6, 1.0])
-        self._server.initial_camera.look_at = tuple(centre)
-        self._server.initial_camera.position = tuple(centre + distance * view)
-        self._server.initial_camera.up = (0.0, 0.0, 1.0)
+        look_at_from_south(self._server, centre, max(extent * 2.5, 80.0))
 
     def _add_ground(self, frame: Frame, world: World) -> None:
         cfg = frame.config.map
@@ -129,16 +191,7 @@ class SwarmScene:
             size = max(float(np.ptp(ne, axis=0).max()) * 4, 200.0)
         if world.arena is not None:
             size = max(size, float(np.ptp(world.arena[:2], axis=1).max()))
-        self._server.scene.add_grid(
-            "/ground",
-            width=size,
-            height=size,
-            cell_size=size / 30,
-            section_size=size / 6,
-            position=(float(centre_ne[1]), float(centre_ne[0]), 0.0),
-            infinite_grid=False,
-            fade_distance=size * 3,
-        )
+        add_ground(self._server, centre_ne, size)
         if world.arena is not None:
             low, high = world.arena[:, 0], world.arena[:, 1]
             centre = ned_to_viewer((low + high) / 2)
@@ -154,24 +207,7 @@ class SwarmScene:
     def _add_obstacles(self, world: World) -> None:
         scene = self._server.scene
         if len(world.cylinders):
-            cyl = world.cylinders
-            vertices, faces = meshes.unit_cylinder()
-            positions = np.stack([cyl[:, 1], cyl[:, 0], np.zeros(len(cyl))], axis=1)
-            scales = np.stack([cyl[:, 2], cyl[:, 2], world.cylinder_heights], axis=1)
-            scene.add_batched_meshes_simple(
-                "/obstacles/cylinders",
-                vertices,
-                faces,
-                batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(cyl), 1)),
-                batched_positions=positions,
-                batched_scales=scales,
-                batched_colors=OBSTACLE_COLOUR,
-                opacity=0.75,
-                lod="off",
-                flat_shading=False,
-                cast_shadow=False,
-                receive_shadow=False,
-            )
+            add_buildings(scene, "/obstacles/cylinders", world.cylinders, world.cylinder_heights)
         if len(world.spheres):
             sph = world.spheres
             vertices, faces = meshes.unit_sphere()
@@ -313,5 +349,5 @@ class SwarmScene:
         for client in self._server.get_clients().values():
             camera = client.camera
             offset = np.asarray(camera.position) - np.asarray(camera.look_at)
+            camera.position = tuple(centre + offset)  # moves look_at along: set it after
             camera.look_at = tuple(centre)
-            camera.position = tuple(centre + offset)

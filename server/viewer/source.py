@@ -83,7 +83,22 @@ def live_frame(snapshot: Snapshot, generation: int) -> Frame:
     )
 
 
-class Replay:
+class Timeline:
+    """Samples at increasing times ``time`` (T,) [s], played back by the viewer."""
+
+    time: FloatArray
+
+    @property
+    def n_frames(self) -> int:
+        """Number of samples."""
+        return len(self.time)
+
+    def index_at(self, t: float) -> int:
+        """The last sample at or before time ``t`` [s]."""
+        return int(np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, self.n_frames - 1))
+
+
+class Replay(Timeline):
     """A stored run that the viewer plays back, sample by sample.
 
     Attributes:
@@ -116,15 +131,6 @@ class Replay:
         """Read a ``swarmlab run --out`` folder (config.json, metrics.csv, trajectory.npz)."""
         path = Path(folder).expanduser()
         return cls(read_run_folder(path), path.name)
-
-    @property
-    def n_frames(self) -> int:
-        """Number of samples."""
-        return len(self.time)
-
-    def index_at(self, t: float) -> int:
-        """The last sample at or before time ``t`` [s]."""
-        return int(np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, self.n_frames - 1))
 
     def frame(self, k: int) -> Frame:
         """Sample ``k`` as a frame, with neighbours and collisions recomputed."""

@@ -6,6 +6,10 @@ thread), at most ``fps`` times a second sends one batched scene update inside
 resent at most every ``scene.TRAIL_WALL_PERIOD``. viser coalesces messages per client, so a slow
 browser drops frames instead of delaying the others. The session's events (divergence, end of
 run, refused commands) become notifications in every browser.
+
+A single-drone mission is computed by a :class:`~server.viewer.mission.MissionRunner` thread;
+the frame loop picks up the finished record and shows it as a replay (the live session keeps
+running underneath), like a stored run.
 """
 
 from __future__ import annotations
@@ -22,16 +26,20 @@ import viser
 
 from server.live import LiveSession
 from server.viewer.gui import Gui, build_gui
+from server.viewer.mission import MissionReplay, MissionRunner
+from server.viewer.mission_scene import MissionScene
 from server.viewer.plots import MetricHistory
 from server.viewer.recording import export_replay
-from server.viewer.scene import SceneOptions, SwarmScene
+from server.viewer.scene import DEFAULT_FAR, SceneOptions, SwarmScene, point_cameras
 from server.viewer.source import (
     Frame,
     Replay,
     RunStore,
+    Timeline,
     live_frame,
 )
 from sim.config import ConfigError
+from sim.mission import MissionConfig
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +70,8 @@ class Viewer:
         self.store = store
         self.options = SceneOptions()
         self.replay: Replay | None = None
+        self.mission: MissionReplay | None = None
+        self.runner = MissionRunner()
         self.replay_time = 0.0
         self.replay_playing = True
         self.replay_rate = 1.0
@@ -78,6 +88,7 @@ class Viewer:
         self.history = MetricHistory()
         self.server: viser.ViserServer
         self.scene: SwarmScene
+        self.mission_scene: MissionScene
         self.gui: Gui
 
     # ---------------------------------------------------------------- lifecycle
@@ -92,6 +103,7 @@ class Viewer:
         self.server = viser.ViserServer(host=self._host, port=self._port, verbose=False)
         self.server.gui.set_panel_label("SwarmLab")
         self.scene = SwarmScene(self.server)
+        self.mission_scene = MissionScene(self.server)
         self.gui = build_gui(self)
         self.gui.controls.on_pending = self._show_pending
         self.session.on_event(self._events.append)
@@ -100,7 +112,9 @@ class Viewer:
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop the frame loop and the viser server (the session keeps running)."""
+        """Stop the frame loop, any mission being computed and the viser server (the session
+        keeps running)."""
+        self.runner.stop()
         self._stop.set()
         if self._thread is not None:
             self._thread.join(5.0)
@@ -158,7 +172,8 @@ class Viewer:
         return run_id
 
     def open_replay(self, replay: Replay) -> None:
-        """Show ``replay`` instead of the live session, from its start."""
+        """Show ``replay`` instead of the live session (or a mission), from its start."""
+        self._close_mission()
         self.replay_time = float(replay.time[0])
         self.replay = replay
         scrubber = self.gui.scrubber
@@ -172,10 +187,45 @@ class Viewer:
         )
 
     def close_replay(self) -> None:
-        """Go back to the live session."""
+        """Go back to the live session (from a stored run or a mission)."""
         self.replay = None
+        self._close_mission()
         self.gui.scrubber.disabled = True
         self.gui.replay_status.content = "Showing the live simulation."
+
+    def fly_mission(
+        self, config: MissionConfig, name: str, client: viser.ClientHandle | None = None
+    ) -> None:
+        """Compute ``config`` in the background (cancelling any mission being computed); the
+        frame loop shows it when done."""
+        self.runner.start(config, name, client)
+        self.gui.drone.cancel.disabled = False
+
+    def cancel_mission(self) -> None:
+        """Stop computing the requested mission."""
+        self.runner.cancel()
+        self.gui.drone.status.content = "Mission cancelled."
+
+    def open_mission(self, mission: MissionReplay) -> None:
+        """Show ``mission`` instead of the live session (or a stored run), from its start."""
+        self.replay = None
+        self.gui.scrubber.disabled = True
+        self.gui.replay_status.content = f"Showing the mission {mission.name} (Drone tab)."
+        self.replay_time = float(mission.time[0])
+        self.mission = mission
+        drone = self.gui.drone
+        drone.scrubber.max = float(mission.time[-1])
+        drone.scrubber.min = float(mission.time[0])
+        drone.scrubber.step = float(mission.config.sim.sample_period)
+        drone.scrubber.disabled = False
+        drone.status.content = "Showing " + mission.summary()
+        drone.plots.build(mission.drone, mission.time, mission.record.states)
+
+    def _close_mission(self) -> None:
+        if self.mission is not None:
+            self.mission = None
+            self.gui.drone.scrubber.disabled = True
+            self.gui.drone.status.content = "Showing the live swarm."
 
     def seek(self, t: float) -> None:
         """Move the replay to time ``t`` [s]."""
@@ -213,6 +263,13 @@ class Viewer:
         elapsed, self._last_tick = now - self._last_tick, now
         while self._events:
             self._announce(self._events.popleft())
+        self._collect_missions()
+        if self.mission is not None:
+            self._tick_mission(self.mission, elapsed, now)
+        else:
+            self._tick_swarm(elapsed, now)
+
+    def _tick_swarm(self, elapsed: float, now: float) -> None:
         frame = self._replay_frame(elapsed) if self.replay else self._live_frame()
         if frame.scene_key != self._scene_key or len(frame.pos) != self.scene.n_agents:
             self._rebuild(frame)
@@ -229,6 +286,51 @@ class Viewer:
         if now - self._last_slow >= SLOW_PERIOD:
             self._last_slow = now
             self._refresh(frame, now)
+            self._show_mission_progress()
+
+    def _tick_mission(self, mission: MissionReplay, elapsed: float, now: float) -> None:
+        k = mission.index_at(self._advance(mission, elapsed))
+        if self._scene_key != mission.key:
+            self.mission_scene.build(mission)
+            self._scene_key = mission.key
+            self._drawn = None
+        with self.server.atomic():
+            self.mission_scene.update(mission, k, self.options, now)
+            if self.options.follow:
+                self.mission_scene.follow(mission, k)
+        if now - self._last_slow >= SLOW_PERIOD:
+            self._last_slow = now
+            self.gui.drone.plots.show(k)
+            self.gui.drone.scrubber.value = round(self.replay_time, 6)
+            self._show_mission_progress()
+
+    def _collect_missions(self) -> None:
+        """Open the missions the runner finished; report the ones that failed."""
+        while self.runner.outcomes:
+            outcome = self.runner.outcomes.popleft()
+            job = outcome.job
+            if outcome.record is None:
+                self.notify(job.client, str(outcome.error), title="Mission failed")
+                self.gui.drone.status.content = f"**{job.name}** failed: {outcome.error}"
+                continue
+            try:
+                self.open_mission(MissionReplay(outcome.record, job.name))
+            except ConfigError as err:
+                self.notify(job.client, str(err), title="Mission failed")
+
+    def _show_mission_progress(self) -> None:
+        drone = self.gui.drone
+        progress = self.runner.progress()
+        drone.cancel.disabled = progress is None
+        drone.progress.visible = progress is not None
+        if progress is None:
+            return
+        job, fraction = progress
+        drone.progress.value = round(100.0 * fraction, 1)
+        drone.status.content = (
+            f"Computing **{job.name}**: {100 * fraction:.0f} % "
+            f"({fraction * job.config.sim.end_time:.1f} of {job.config.sim.end_time:g} s)."
+        )
 
     def _live_frame(self) -> Frame:
         snapshot = self.session.snapshot()
@@ -240,17 +342,25 @@ class Viewer:
     def _history_add(self, frame: Frame, metrics: dict[str, float]) -> None:
         self.history.add(frame.time, metrics, frame.config.sim.sample_period)
 
+    def _advance(self, timeline: Timeline, elapsed: float) -> float:
+        """Move the replay time on by ``elapsed`` wall seconds (looping); returns it."""
+        if self.replay_playing:
+            self.replay_time += elapsed * self.replay_rate
+            if self.replay_time > timeline.time[-1]:
+                self.replay_time = float(timeline.time[0])
+        return self.replay_time
+
     def _replay_frame(self, elapsed: float) -> Frame:
         replay = self.replay
         assert replay is not None
-        if self.replay_playing:
-            self.replay_time += elapsed * self.replay_rate
-            if self.replay_time > replay.time[-1]:
-                self.replay_time = float(replay.time[0])
-        return replay.frame(replay.index_at(self.replay_time))
+        return replay.frame(replay.index_at(self._advance(replay, elapsed)))
 
     def _rebuild(self, frame: Frame) -> None:
+        after_mission = self._scene_key is not None and self._scene_key[0] == "mission"
         self.scene.build(frame)
+        if after_mission:
+            self.server.initial_camera.far = DEFAULT_FAR
+            point_cameras(self.server)
         self._scene_key = frame.scene_key
         self._drawn = None
         self.history.clear()
