@@ -63,17 +63,19 @@ the nearest-neighbour distances follow its run-time plotter (§17.2: all agents)
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-from scipy.sparse.linalg import LinearOperator, eigsh, splu
+from scipy.sparse.linalg import LinearOperator, eigsh, lobpcg, splu
 from scipy.spatial import cKDTree
 
-from sim.neighbors import select_neighbours
+from sim.neighbors import Neighbours, select_neighbours
 from sim.world import World, surface_distances
 
 METRIC_NAMES: tuple[str, ...] = (
@@ -121,6 +123,26 @@ solver to about 1e-12 relative)."""
 LAMBDA2_NCV = 8
 """Lanczos basis size of the sparse solver."""
 
+LOBPCG_MIN = 3000
+"""From this many agents λ2 comes from preconditioned LOBPCG (about 0.1 s at N = 10 000, where
+the sparse LU costs 0.5 to 0.8 s), with the LU path as the fallback; below, the LU path."""
+
+LOBPCG_BLOCK = 3
+"""Block size of LOBPCG: λ2 and the next two, so that nearly equal λ2, λ3 converge together."""
+
+LOBPCG_TOL = 1e-7
+"""Residual tolerance of LOBPCG relative to the largest degree (the scale of ‖L‖)."""
+
+LOBPCG_MAXITER = 200
+"""Iterations of LOBPCG before falling back to the LU path."""
+
+LOBPCG_ROUNDS = 3
+"""Solves of LOBPCG (each from the last block, 10 times tighter) before the LU path."""
+
+LOBPCG_ACCURACY = 1e-7
+"""Accepted a-posteriori estimate of the relative error of λ2 from LOBPCG (else the LU path).
+Measured errors are far smaller (about 1e-12 relative at N = 10 000)."""
+
 FloatArray = npt.NDArray[np.float64]
 
 
@@ -132,9 +154,13 @@ class Lambda2Cache:
         fiedler: (N,) unit eigenvector of λ2 from the last sparse solve (orthogonal to the ones
             vector), or None. Used as the start vector of the next solve when N is unchanged;
             the neighbour graph changes little between samples, so it is close to the new one.
+        block: (N, b) the last LOBPCG block (λ2 and the next Ritz vectors), its next start.
+        lobpcg_fallbacks: solves where LOBPCG could not vouch for λ2 and the LU path ran.
     """
 
     fiedler: FloatArray | None = None
+    block: FloatArray | None = None
+    lobpcg_fallbacks: int = 0
 
 
 def _unit(vec: FloatArray) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
@@ -199,9 +225,23 @@ def neighbour_order(vel: FloatArray, directed: sp.csr_array) -> float:
 
 
 def _pairs_fixed(
-    pos: FloatArray, r: float | None, max_neig: int | None
+    pos: FloatArray, r: float | None, max_neig: int | None, strict: Neighbours | None = None
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], FloatArray]:
-    """Directed pairs (j, i, d_ji) with the topological cut applied per agent."""
+    """Directed pairs (j, i, d_ji) with the topological cut applied per agent.
+
+    ``strict``: the sets with d < r at ``pos`` (``select_neighbours``'s default rule), if
+    known. Where every agent has its full max_neig neighbours, all strictly within r, the
+    sets with d <= r are the same ones (the max_neig nearest are within r either way), and
+    they are used; otherwise the sets are selected here.
+    """
+    n = pos.shape[0]
+    if strict is not None and max_neig is not None and strict.count.shape == (n,):
+        k = min(max_neig, n - 1)
+        radius = np.inf if r is None else float(r)
+        full = k > 0 and strict.idx.shape[1] == k and bool(np.all(strict.count == k))
+        if full and bool(np.all(strict.dist[:, k - 1] < radius)):
+            rows, cols = strict.pairs()
+            return rows, cols, strict.dist[strict.mask]
     nb = select_neighbours(pos, r, max_neig, inclusive=True)
     rows, cols = nb.pairs()
     return rows, cols, nb.dist[nb.mask]
@@ -258,6 +298,8 @@ def directed_metric_graph(
     r: float | None,
     max_neig: int | None,
     neighbourhood: Neighbourhood = "fixed",
+    *,
+    strict: Neighbours | None = None,
 ) -> sp.csr_array:
     """Directed metric graph of SwarmLab's metrics (spec §16.1), distances as entries.
 
@@ -280,6 +322,8 @@ def directed_metric_graph(
         r: metric radius [m] (inclusive); None for no radius.
         max_neig: topological cap; None for no cap.
         neighbourhood: ``"fixed"`` (per-agent cut) or ``"swarmlab"`` (Q6).
+        strict: the algorithms' sets (d < r) at ``pos``, if known; ``"fixed"`` reuses them
+            where they provably equal these sets (see ``_pairs_fixed``).
 
     Returns:
         (N, N) CSR array, entry (j, i) = d_ij > 0 [m] for each neighbour i of j.
@@ -288,7 +332,7 @@ def directed_metric_graph(
         raise ValueError(f"unknown neighbourhood {neighbourhood!r}; known: {NEIGHBOURHOODS}")
     n = pos.shape[0]
     if neighbourhood == "fixed" or max_neig is None:
-        rows, cols, dist = _pairs_fixed(pos, r, max_neig)
+        rows, cols, dist = _pairs_fixed(pos, r, max_neig, strict)
     else:
         rows, cols, dist = _pairs_swarmlab(pos, r, max_neig)
     return sp.csr_array((dist, (rows, cols)), shape=(n, n))
@@ -349,8 +393,11 @@ def algebraic_connectivity(
     is the previous Fiedler vector from ``cache`` (updated in place) or a fixed pseudo-random
     vector, so results are reproducible. On random geometric graphs (r = 150 m, max_neig = 10)
     the sparse path agrees with the dense solver to 2e-13 relative at N = 1000 and takes about
-    6 ms at N = 1024 and 0.23 s at N = 10 000 (2 cores), most of it in the LU factorisation; the
-    warm start saves a few of the 13 to 21 solves.
+    10 ms at N = 1024 and 0.5 to 0.8 s at N = 10 000 (2 cores), most of it in the LU
+    factorisation; the warm start saves a few of the 13 to 21 solves. From ``LOBPCG_MIN``
+    nodes, preconditioned LOBPCG comes first (about 0.1 s at N = 10 000, agreeing with the LU
+    path to about 1e-12 relative; see ``_lobpcg_lambda2``), the LU path only when LOBPCG
+    cannot vouch for its value.
 
     Args:
         adj: (N, N) symmetric 0/1 adjacency without self-loops (as ``metric_graph`` returns).
@@ -372,6 +419,12 @@ def algebraic_connectivity(
     if n <= DENSE_LAMBDA2_MAX:
         lap = np.diag(degree) - graph.toarray()
         return float(np.linalg.eigvalsh(lap)[1])
+    if n >= LOBPCG_MIN:
+        value = _lobpcg_lambda2(graph, degree, cache)
+        if value is not None:
+            return value
+        if cache is not None:
+            cache.lobpcg_fallbacks += 1
     return _sparse_lambda2(graph, degree, cache)
 
 
@@ -396,6 +449,117 @@ def _sparse_lambda2(graph: sp.csr_array, degree: FloatArray, cache: Lambda2Cache
     if cache is not None:
         cache.fiedler = vec
     return float(vec @ (shifted @ vec) - LAMBDA2_SHIFT)
+
+
+def _lobpcg_lambda2(
+    graph: sp.csr_array, degree: FloatArray, cache: Lambda2Cache | None
+) -> float | None:
+    """λ2 of a connected graph by LOBPCG, or None when it cannot vouch for the result.
+
+    LOBPCG minimises the Rayleigh quotient of L over blocks of ``LOBPCG_BLOCK`` vectors kept
+    orthogonal to the ones vector (the eigenvector of λ1 = 0), so its smallest Ritz value ρ is
+    an upper bound of λ2 that converges to it. The preconditioner only changes the speed, not
+    the limit: two-level additive, M = D⁻¹/2 + P (Pᵀ (L + σI) P)⁻¹ Pᵀ, with P the indicator of
+    aggregates (each node with its unaggregated nodes up to two hops away, in index order) and
+    σ = 1e-3 × mean degree (the small coarse matrix is factorised by sparse LU); the coarse
+    space holds the smooth vectors, among them the Fiedler vector. The start block is the
+    previous block from ``cache`` (else its Fiedler vector and fixed pseudo-random vectors),
+    so results are reproducible.
+
+    Accepted when the residual r = Lx - ρx of the unit vector x meets ``LOBPCG_TOL`` and the
+    estimate ‖r‖²/gap of ρ - λ2 is below ``LOBPCG_ACCURACY`` relative, with gap = the next
+    Ritz value minus ρ (an upper bound of λ3 - λ2 while converging; the estimate is the usual
+    quadratic error of a Rayleigh quotient, pessimistic by orders of magnitude in practice);
+    otherwise it is solved again from its last block with a 10 times tighter tolerance, up to
+    ``LOBPCG_ROUNDS`` times, and then (nearly equal λ2, λ3 make the gap tiny) the caller
+    uses the LU path.
+    ρ is returned as the Rayleigh quotient of x, like the LU path.
+    """
+    n = graph.shape[0]
+    lap = (sp.diags_array(degree) - graph).tocsr()
+    agg = _aggregates(graph.indptr, graph.indices.astype(np.int64), n)
+    n_coarse = int(agg.max()) + 1
+    if n_coarse < LOBPCG_BLOCK + 2 or n_coarse > n // 4:
+        return None
+    prolong = sp.csr_array((np.ones(n), (np.arange(n), agg)), shape=(n, n_coarse))
+    sigma = 1e-3 * float(degree.mean())
+    coarse = (prolong.T @ (lap @ prolong)).tocsc()
+    coarse = coarse + sp.diags_array(sigma * np.bincount(agg, minlength=n_coarse)).tocsc()
+    coarse_lu = splu(coarse.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+    restrict = prolong.T.tocsr()
+    half_inv_degree = 0.5 / degree
+
+    def precondition(x: FloatArray) -> FloatArray:
+        x = x.reshape(n, -1)
+        return half_inv_degree[:, None] * x + coarse_lu.solve(restrict @ x)[agg]
+
+    operator = LinearOperator((n, n), matvec=precondition, matmat=precondition, dtype=np.float64)
+    start = np.random.default_rng(0).standard_normal((n, LOBPCG_BLOCK))
+    if cache is not None and cache.block is not None and cache.block.shape == start.shape:
+        start = cache.block.copy()
+    elif cache is not None and cache.fiedler is not None and cache.fiedler.shape == (n,):
+        start[:, 0] = cache.fiedler
+    tol = LOBPCG_TOL * float(degree.max())
+    for _ in range(LOBPCG_ROUNDS):  # later rounds: tighter, from the last block
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # non-convergence is checked below
+            ritz, vecs = lobpcg(
+                lap,
+                start,
+                M=operator,
+                Y=np.ones((n, 1)),
+                largest=False,
+                tol=tol,
+                maxiter=LOBPCG_MAXITER,
+            )
+        order = np.argsort(ritz)
+        start = vecs[:, order]
+        vec = vecs[:, order[0]] - vecs[:, order[0]].mean()
+        norm = np.linalg.norm(vec)
+        if not norm > 0:
+            return None
+        vec /= norm
+        lap_vec = lap @ vec
+        rho = float(vec @ lap_vec)
+        residual = float(np.linalg.norm(lap_vec - rho * vec))
+        gap = float(ritz[order[1]] - rho)
+        if not (rho > 0 and residual <= tol and gap > 0):
+            return None
+        if residual**2 / gap <= LOBPCG_ACCURACY * rho:
+            if cache is not None:
+                cache.fiedler = vec
+                cache.block = start
+            return rho
+        tol = min(tol, residual) / 10.0
+    return None
+
+
+@numba.njit(cache=True)
+def _aggregates(
+    indptr: npt.NDArray[np.int32], indices: npt.NDArray[np.int64], n: int
+) -> npt.NDArray[np.int64]:
+    """Aggregate of each node: in index order, an unaggregated node takes its unaggregated
+    nodes up to two hops away (deterministic)."""
+    agg = np.full(n, -1, np.int64)
+    count = 0
+    for seed in range(n):
+        if agg[seed] >= 0:
+            continue
+        agg[seed] = count
+        for p in range(indptr[seed], indptr[seed + 1]):
+            j = indices[p]
+            if agg[j] < 0:
+                agg[j] = count
+        for p in range(indptr[seed], indptr[seed + 1]):
+            j = indices[p]
+            if agg[j] != count:
+                continue
+            for q in range(indptr[j], indptr[j + 1]):
+                h = indices[q]
+                if agg[h] < 0:
+                    agg[h] = count
+        count += 1
+    return agg
 
 
 def agent_collisions(pos: FloatArray, r_coll: float, *, tree: cKDTree | None = None) -> int:
@@ -476,10 +640,11 @@ def sample_metrics(
     r_coll: float,
     neighbourhood: Neighbourhood = "fixed",
     lambda2_state: Lambda2Cache | None = None,
+    neighbours: Neighbours | None = None,
 ) -> dict[str, float]:
     """Every metric of ``METRIC_NAMES`` for one snapshot (definitions in the module docstring).
 
-    Cost with r = 150 m, max_neig = 10: about 12 ms at N = 1024 and 0.27 s at N = 10 000
+    Cost with r = 150 m, max_neig = 10: about 15 ms at N = 1024 and 0.15 s at N = 10 000
     (2 cores), half or more of it λ2; sample at a period, not every step.
 
     Args:
@@ -492,12 +657,15 @@ def sample_metrics(
         r_coll: collision radius of an agent [m] (pairs collide below 2 r_coll).
         neighbourhood: ``"fixed"`` or ``"swarmlab"`` (quirk Q6, ``directed_metric_graph``).
         lambda2_state: warm-start state of the λ2 solver, kept by the caller between samples.
+        neighbours: the algorithms' neighbour sets (d < r, cap max_neig) at ``pos`` if known,
+            to save selecting the metric graph where they are the same (the values do not
+            change, up to the summation order of the neighbour distances).
 
     Returns:
         {name: value} in the order of ``METRIC_NAMES``.
     """
     n = pos.shape[0]
-    directed = directed_metric_graph(pos, r, max_neig, neighbourhood)
+    directed = directed_metric_graph(pos, r, max_neig, neighbourhood, strict=neighbours)
     adj = undirected(directed)
     union, n_c = union_and_components(adj)
     if n == 1:

@@ -28,7 +28,8 @@ from sim.dynamics import get_dynamics
 from sim.initial import initial_positions
 from sim.maps import world_of
 from sim.metrics import METRIC_NAMES, Lambda2Cache, sample_metrics
-from sim.neighbors import NeighbourFinder, Neighbours, close_pairs
+from sim.neighbors import Neighbours, close_pairs
+from sim.neighbour_finder import NeighbourFinder
 from sim.record import RunRecord
 from sim.state import SwarmState
 from sim.world import World, surface_distances
@@ -242,6 +243,7 @@ class Simulation:
         cfg = self.config
         state = self.state
         accel = (state.vel - self._prev_vel) / cfg.sim.dt
+        self._finder.set_rule(cfg.swarm.r, cfg.swarm.max_neig)
         values = sample_metrics(
             state.pos,
             state.vel,
@@ -252,6 +254,7 @@ class Simulation:
             r_coll=cfg.swarm.r_coll,
             neighbourhood=cfg.quirks.metric_neighbourhood,
             lambda2_state=self._lambda2,
+            neighbours=self._finder(state.pos),  # the next step's sets (the finder keeps them)
         )
         self._last_metrics = values
         k = self._n_samples

@@ -11,6 +11,7 @@ import scipy.sparse as sp
 
 from sim.metrics import (
     DENSE_LAMBDA2_MAX,
+    LOBPCG_MIN,
     METRIC_NAMES,
     Lambda2Cache,
     agent_collisions,
@@ -166,6 +167,40 @@ def test_sparse_lambda2_matches_dense(seed: int) -> None:
     assert abs(cache.fiedler.sum()) < 1e-9
     # warm start from the stored vector gives the same value
     assert algebraic_connectivity(adj, cache) == pytest.approx(dense, rel=1e-6)
+
+
+def _lu_lambda2(adj: sp.csr_array) -> float:
+    from sim.metrics import _sparse_lambda2
+
+    graph = sp.csr_array(adj, dtype=np.float64)
+    return _sparse_lambda2(graph, np.asarray(graph.sum(axis=1)).ravel(), None)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_lobpcg_lambda2_matches_the_lu_path(seed: int) -> None:
+    n = LOBPCG_MIN + 500
+    pos = random_swarm(n, seed)
+    adj = metric_graph(pos, 150.0, 10)
+    assert union_and_components(adj)[1] == 1
+    exact = _lu_lambda2(adj)
+    cache = Lambda2Cache()
+    assert algebraic_connectivity(adj, cache) == pytest.approx(exact, rel=1e-9)
+    assert cache.lobpcg_fallbacks == 0
+    assert cache.fiedler is not None and abs(cache.fiedler.sum()) < 1e-9
+    # warm start from the stored vector, on a slightly moved swarm
+    moved = metric_graph(pos + np.random.default_rng(seed).normal(0, 0.5, pos.shape), 150.0, 10)
+    assert algebraic_connectivity(moved, cache) == pytest.approx(_lu_lambda2(moved), rel=1e-9)
+    # the same inputs give the same value, bit for bit
+    again = Lambda2Cache()
+    assert algebraic_connectivity(adj, again) == algebraic_connectivity(adj, Lambda2Cache())
+
+
+def test_lobpcg_lambda2_falls_back_on_an_ill_conditioned_graph() -> None:
+    n = LOBPCG_MIN + 10  # a long path: lambda2 about 1e-6, far below the other scales
+    path = sp.diags_array([np.ones(n - 1), np.ones(n - 1)], offsets=[-1, 1], format="csr")
+    exact = 2.0 - 2.0 * math.cos(math.pi / n)
+    cache = Lambda2Cache()
+    assert algebraic_connectivity(path, cache) == pytest.approx(exact, rel=1e-6)
 
 
 def test_disconnected_lambda2_is_exactly_zero_without_solve() -> None:
@@ -339,3 +374,21 @@ def test_q6_equals_fixed_when_all_or_none_over_full() -> None:
         fixed = directed_metric_graph(pos, 150.0, max_neig, "fixed")
         quirk = directed_metric_graph(pos, 150.0, max_neig, "swarmlab")
         assert (fixed != quirk).nnz == 0
+
+
+@pytest.mark.parametrize(("r", "nn"), [(150.0, 10), (12.0, 10), (None, 5)])
+def test_sample_metrics_reuse_the_algorithms_sets_exactly(r: float | None, nn: int) -> None:
+    from sim.neighbors import select_neighbours
+    from sim.neighbour_finder import NeighbourFinder
+
+    pos = random_swarm(400, 7)
+    pos[5] = pos[6]  # coincident agents
+    vel = np.random.default_rng(7).normal(0, 1, pos.shape)
+    world = World.empty()
+    plain = sample_metrics(pos, vel, vel, world, r=r, max_neig=nn, r_coll=0.5)
+    for strict in (select_neighbours(pos, r, nn), NeighbourFinder(r, nn)(pos)):
+        reused = sample_metrics(
+            pos, vel, vel, world, r=r, max_neig=nn, r_coll=0.5, neighbours=strict
+        )
+        for name in METRIC_NAMES:
+            assert reused[name] == pytest.approx(plain[name], rel=1e-12, nan_ok=True), name

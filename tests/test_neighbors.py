@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from sim.neighbors import DENSE_MAX_AGENTS, NeighbourFinder, select_neighbours
+from sim.neighbors import DENSE_MAX_AGENTS, select_neighbours
+from sim.neighbour_finder import NeighbourFinder, _kth_smallest, nearest_others
 
 
 def brute_force(pos, r, max_neig, inclusive=False):
@@ -93,5 +94,96 @@ def test_finder_handles_coincident_agents_that_separate():
         assert [set(r) for r in got.idx] == [set(r) for r in want.idx], step
         new = pos.copy()
         new[1, 0] += 2.0  # agent 1 leaves agent 0
+        finder.advance(pos, new)
+        pos = new
+
+
+def brute_nearest_others(pos, m):
+    """(N, m) the m nearest others of each agent by (distance, index), and the next distance."""
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    order = np.lexsort((np.broadcast_to(np.arange(len(pos)), d.shape), d), axis=1)
+    return order[:, :m], np.take_along_axis(d, order[:, m : m + 1], axis=1)[:, 0]
+
+
+@pytest.mark.parametrize("guess", [1e-3, 1.0, 7.0, 1e3])
+@pytest.mark.parametrize(("n", "m"), [(5, 3), (40, 12), (400, 32)])
+def test_grid_nearest_others_match_brute_force(n, m, guess):
+    rng = np.random.default_rng(n)
+    pos = np.round(rng.uniform(0, 12, (n, 3)))  # integer points: many equal distances
+    pos[1] = pos[2] = pos[0]  # coincident agents are ordinary (distance 0) here
+    rows = np.arange(n)
+    idx, far = nearest_others(pos, rows, m, guess)
+    want_idx, want_far = brute_nearest_others(pos, m)
+    np.testing.assert_array_equal(far, want_far)
+    np.testing.assert_array_equal(np.sort(idx, axis=1), np.sort(want_idx, axis=1))
+    # a subset of rows and per-row guesses give the same rows
+    sub = rows[::3]
+    idx_sub, far_sub = nearest_others(pos, sub, m, np.full(len(sub), guess))
+    np.testing.assert_array_equal(np.sort(idx_sub, axis=1), np.sort(want_idx[sub], axis=1))
+    np.testing.assert_array_equal(far_sub, want_far[sub])
+
+
+def test_kth_smallest_is_the_sorted_element():
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        values = rng.integers(0, 5, rng.integers(1, 30)).astype(float)
+        kth = int(rng.integers(0, len(values)))
+        assert _kth_smallest(values.copy(), kth) == np.sort(values)[kth]
+
+
+def assert_same_sets(got, want):
+    np.testing.assert_array_equal(got.count, want.count)
+    assert [set(row) for row in got.idx] == [set(row) for row in want.idx]
+    np.testing.assert_allclose(np.sort(got.dist, axis=1), want.dist, rtol=1e-12)
+
+
+@pytest.mark.parametrize(("r", "nn"), [(150.0, 10), (2.5, 10), (None, 6), (150.0, 64)])
+def test_finder_is_exact_in_an_expanding_swarm(r, nn):
+    # a dense cube that expands and turns, as SwarmLab's start does: the local drift bound
+    # lets lists live long, and must still give the exact sets
+    rng = np.random.default_rng(5)
+    n = 400
+    pos = rng.uniform(0, 8, (n, 3))
+    finder = NeighbourFinder(r, nn)
+    steps = 150
+    for step in range(steps):
+        got = finder(pos)
+        assert_same_sets(got, select_neighbours(pos, r, nn))
+        centre = pos.mean(axis=0)
+        vel = 0.8 * (pos - centre) + [3.0, -1.0, 0.5] + rng.normal(0, 0.3, (n, 3))
+        vel[:, :2] += 0.2 * (pos - centre)[:, ::-1][:, :2] * [1, -1]  # a slow turn
+        new = pos + 0.01 * vel
+        if step == 60:
+            new[7] = new[8]  # two agents meet (coincident) ...
+        finder.advance(pos, new)
+        pos = new
+    assert finder.fallbacks == 0
+    assert finder.rebuilds < steps / 2
+
+
+def test_finder_with_lattice_ties_and_coincident_agents():
+    # equal distances everywhere (ties by index) and a pair of coincident agents
+    grid = np.stack(np.meshgrid(*[np.arange(6.0)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    pos = np.vstack([grid, grid[:3]])
+    finder = NeighbourFinder(1.5, 7, candidates=12)
+    for _ in range(20):
+        got = finder(pos)
+        want = select_neighbours(pos, 1.5, 7)
+        assert_same_sets(got, want)
+        np.testing.assert_array_equal(got.count, want.count)
+        new = pos + 0.004 * np.sin(np.arange(pos.size)).reshape(pos.shape)
+        finder.advance(pos, new)
+        pos = new
+
+
+@pytest.mark.parametrize("n", [2, 3, 11, 12])
+def test_finder_with_fewer_agents_than_the_cap(n):
+    rng = np.random.default_rng(n)
+    pos = rng.uniform(0, 5, (n, 3))
+    finder = NeighbourFinder(4.0, 10)
+    for _ in range(10):
+        assert_same_sets(finder(pos), select_neighbours(pos, 4.0, 10))
+        new = pos + rng.normal(0, 0.2, pos.shape)
         finder.advance(pos, new)
         pos = new

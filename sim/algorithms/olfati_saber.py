@@ -194,23 +194,33 @@ def acceleration(
     out = np.zeros((n, 3))
     centre = np.zeros(3)
     for i in range(n):
+        # local copies and accumulators (same operations in the same order as out[i] += ...)
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        ox = 0.0
+        oy = 0.0
+        oz = 0.0
         for m in range(nbr_count[i]):
             j = nbr_idx[i, m]
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            dz = pos[j, 2] - pos[i, 2]
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            dz = pos[j, 2] - zi
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
             g = pair_gain(d, a, b, d_ref, r, delta, k) / d
-            out[i, 0] += g * dx
-            out[i, 1] += g * dy
-            out[i, 2] += g * dz
+            ox += g * dx
+            oy += g * dy
+            oz += g * dz
             if velocity_matching == 1:
-                for q in range(3):
-                    out[i, q] += c_vm * (vel[j, q] - vel[i, q])
+                ox += c_vm * (vel[j, 0] - vel[i, 0])
+                oy += c_vm * (vel[j, 1] - vel[i, 1])
+                oz += c_vm * (vel[j, 2] - vel[i, 2])
             elif velocity_matching == 2:
                 scalar = vel[j // 3, j % 3] - vel[i, j % 3]
-                for q in range(3):
-                    out[i, q] += c_vm * scalar
+                ox += c_vm * scalar
+                oy += c_vm * scalar
+                oz += c_vm * scalar
+        out[i, 0] = ox
+        out[i, 1] = oy
+        out[i, 2] = oz
         if use_arena:
             w = ARENA_WIDTH
             for q in range(3):

@@ -120,26 +120,35 @@ def interaction_velocity(
     out = np.zeros((n, 3))
     shill_vel = np.zeros(3)
     for i in range(n):
+        # local copies and accumulators (same operations in the same order as out[i] += ...)
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        vxi, vyi, vzi = vel[i, 0], vel[i, 1], vel[i, 2]
+        ox = 0.0
+        oy = 0.0
+        oz = 0.0
         for m in range(nbr_count[i]):
             j = nbr_idx[i, m]
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            dz = pos[j, 2] - pos[i, 2]
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            dz = pos[j, 2] - zi
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
             g = p_rep * (d - r0_rep) / d
-            out[i, 0] += g * dx
-            out[i, 1] += g * dy
-            out[i, 2] += g * dz
-            ux = vel[i, 0] - vel[j, 0]
-            uy = vel[i, 1] - vel[j, 1]
-            uz = vel[i, 2] - vel[j, 2]
+            ox += g * dx
+            oy += g * dy
+            oz += g * dz
+            ux = vxi - vel[j, 0]
+            uy = vyi - vel[j, 1]
+            uz = vzi - vel[j, 2]
             v_ij = math.sqrt(ux * ux + uy * uy + uz * uz)
             limit = max(braking_curve(d - r0_fric, a_fric, p_fric), v_fric)
             if v_ij > limit:
                 g = friction_sign * c_fric * (v_ij - limit) / v_ij
-                out[i, 0] += g * ux
-                out[i, 1] += g * uy
-                out[i, 2] += g * uz
+                ox += g * ux
+                oy += g * uy
+                oz += g * uz
+        out[i, 0] = ox
+        out[i, 1] = oy
+        out[i, 2] = oz
         if use_arena:
             for k in range(3):
                 for side in range(2):

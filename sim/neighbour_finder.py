@@ -1,0 +1,652 @@
+"""Exact neighbour sets step after step, from per-agent candidate lists and drift bounds.
+
+:class:`NeighbourFinder` returns, at every step, the sets :func:`sim.neighbors.select_neighbours`
+would return, doing work only where a set may have changed. Candidate lists come from an exact
+uniform-grid search (:func:`nearest_others`).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from sim.neighbors import Neighbours, select_neighbours
+
+CANDIDATES = 32
+"""Candidates kept per agent between two rebuilds of its candidate list."""
+
+SPARE_CANDIDATES = 8
+"""Lists hold at least 2 nn + this many candidates (so that a few coincident candidates, which
+are no neighbours, and a large cap nn still leave room between the k-th and the last)."""
+
+LOCAL_PERCENTILE = 90.0
+"""The cells of the local drift bound are at least this percentile of the candidate lists'
+``far`` at the last rebuild (any size gives exact results; this one rarely caps ``lim``)."""
+
+LOCAL_MIN_AGENTS = 256
+"""Smaller swarms use the global drift bound only (the local one then saves less than it costs)."""
+
+RENEW_AHEAD = 6.0
+"""When some candidate lists run out, also renew those that would within this many steps."""
+
+
+class NeighbourFinder:
+    """Exact neighbour sets at every step, reusing per-agent candidate lists.
+
+    Let D be the largest change of any pair distance since a given moment, accumulated by
+    :meth:`advance` from the agents' displacements: over one step a pair distance changes by at
+    most |d_j - d_i| <= 2 max_i |d_i - mean(d)|. Two bounds make the sets exact:
+
+    - Candidates: each agent keeps its ``candidates`` nearest other agents (from a uniform
+      grid, :func:`nearest_others`); every other agent was at least ``far_i`` away then.
+      ``lim_i``, a lower bound of the current distance from i to every non-candidate, starts
+      at ``far_i`` and drops each step by the larger of two bounds' worst cases (both hold, so
+      the larger of the two new values is kept): by the global bound, any pair changes by at
+      most the step's D; by a local one, on a grid of cells of side G, a pair closer than G at
+      the step's start lies in neighbouring cells, and |d_j - d_i| <= |d_i - c_C| +
+      max over the 27 cells C' around i's cell C of (|c_C' - c_C| + max_{l in C'} |d_l -
+      c_C'|), c the cell means of the displacements; pairs at G or more stay beyond G - D, so
+      lim_i is capped there. In a swarm that expands or turns, neighbours move alike and the
+      local bound is several times smaller than D. If the agent's k-th nearest candidate is
+      closer than ``lim_i`` (or, with fewer than nn candidates within r, ``lim_i >= r``), no
+      non-candidate can be a member, and the k nearest candidates within r (ties by index:
+      the insertion compares (distance, index) pairs) are exactly the set of
+      :func:`select_neighbours`. Rows failing this get a new candidate list, and rows that
+      would fail within ``RENEW_AHEAD`` steps at their last rate are renewed with them, so
+      that the grid is built rarely. A row that still fails falls back to the reference.
+    - Selection margin: when agent i's set is selected, its farthest member is at ``a_i`` and
+      its nearest non-member at ``b_i`` (at least ``lim_i`` for the non-candidates; 0 for a
+      coincident candidate). No pair distance moves by more than D since then, so the set
+      cannot change while that D stays below ``(b_i - a_i)/2`` and ``r - a_i`` when the cap nn
+      is reached, ``r - a_i`` and ``b_i - r`` when fewer than nn agents are within r. Such rows
+      only get their members' current distances. Otherwise the row is checked against its
+      candidates: still exact if no other candidate is as close as its farthest member (or
+      within r, below the cap) and lim_i is beyond it; members are always candidates, as a
+      row is selected anew whenever its list changes. Else it is selected anew.
+
+    Each step one compiled kernel does this for every agent, on one thread: it costs about
+    0.1 to 0.2 us per agent, and waking a second thread each step cost more than it saved on
+    a shared 2-core machine (numba's and BLAS's thread pools then compete). The sets equal
+    :func:`select_neighbours` at every step (tests check it); rows are nearest-first as of
+    the agent's last selection.
+
+    Args:
+        r, max_neig: the neighbour rule (see :func:`select_neighbours`).
+        candidates: candidate list length (at least 2 nn + ``SPARE_CANDIDATES``).
+    """
+
+    def __init__(self, r: float | None, max_neig: int | None, *, candidates: int = CANDIDATES):
+        self.r = r
+        self.max_neig = max_neig
+        self.candidates = candidates
+        self._n = -1
+        self._drift = 0.0
+        self._step_drift = 0.0
+        self.rebuilds = 0
+        self.reselected = 0
+        self.fallbacks = 0
+        self._last: tuple[npt.NDArray[np.float64], Neighbours] | None = None
+
+    def set_rule(self, r: float | None, max_neig: int | None) -> None:
+        """Change the rule (a live parameter change); everything is selected anew."""
+        if (r, max_neig) != (self.r, self.max_neig):
+            self.r, self.max_neig = r, max_neig
+            self._n = -1
+            self._last = None
+
+    def advance(self, old_pos: npt.NDArray[np.float64], new_pos: npt.NDArray[np.float64]) -> None:
+        """Account for one step that moved the agents from ``old_pos`` to ``new_pos`` (N, 3)."""
+        self._last = None
+        if len(old_pos) == 0:
+            return
+        old_pos = np.ascontiguousarray(old_pos, dtype=np.float64)
+        new_pos = np.ascontiguousarray(new_pos, dtype=np.float64)
+        largest = _largest_relative_displacement(old_pos, new_pos)
+        self._step_drift = 2.0 * largest * (1.0 + 1e-9) + 1e-12
+        self._drift += self._step_drift
+        if self._n == len(old_pos) and self._m < self._n - 1:
+            if self._reach > 0 and self._n >= LOCAL_MIN_AGENTS:
+                before = self._lim.copy()
+                _lower_limits(old_pos, new_pos, self._lim, self._reach, self._step_drift)
+                np.subtract(before, self._lim, out=self._rate)
+            else:
+                self._lim -= self._step_drift
+                self._rate[:] = self._step_drift
+
+    def __call__(self, pos: npt.NDArray[np.float64]) -> Neighbours:
+        """The neighbour sets at positions ``pos`` (N, 3).
+
+        Called again with the same array and no :meth:`advance` in between, it returns the
+        same sets without work.
+        """
+        if self._last is not None and self._last[0] is pos:
+            return self._last[1]
+        nbrs = self._compute(pos)
+        self._last = (pos, nbrs)
+        return nbrs
+
+    def _compute(self, pos: npt.NDArray[np.float64]) -> Neighbours:
+        n = pos.shape[0]
+        if self.max_neig is None or n <= 1 or min(self.max_neig, n - 1) <= 0:
+            return select_neighbours(pos, self.r, self.max_neig)
+        pos = np.ascontiguousarray(pos, dtype=np.float64)
+        radius = np.inf if self.r is None else float(self.r)
+        if self._n != n:
+            self._start(pos)
+        rows = self._all_rows
+        slack = self._update(pos, rows, radius)
+        if slack.min() <= 0.0:
+            stale = rows[slack <= RENEW_AHEAD * np.maximum(self._rate, 1e-9)]
+            self._rebuild(pos, stale)
+            self._margin[stale] = -np.inf  # members must come from the new lists
+            if (self._update(pos, stale, radius) <= 0).any():
+                self.fallbacks += 1  # e.g. many coincident agents: the reference, this once
+                self._margin[:] = -1.0
+                return select_neighbours(pos, self.r, self.max_neig)
+        # copies: the caller may keep the sets while the finder moves on
+        return Neighbours(self._idx.copy(), self._dist.copy(), self._count.copy())
+
+    def _update(
+        self, pos: npt.NDArray[np.float64], rows: npt.NDArray[np.int64], radius: float
+    ) -> npt.NDArray[np.float64]:
+        args = (
+            pos,
+            self._cand,
+            self._lim,
+            rows,
+            self._k,
+            radius,
+            self._drift,
+            self._drift_at_select,
+            self._margin,
+            self._idx,
+            self._count,
+            self._dist,
+        )
+        slack = _update_rows(*args)
+        self.reselected += int(np.count_nonzero(slack < np.inf))
+        return slack
+
+    def _start(self, pos: npt.NDArray[np.float64]) -> None:
+        n = pos.shape[0]
+        self._n = n
+        self._k = min(self.max_neig or 0, n - 1)
+        self._m = min(max(self.candidates, 2 * self._k + SPARE_CANDIDATES), n - 1)
+        self._all_rows = np.arange(n, dtype=np.int64)
+        self._idx = np.full((n, self._k), -1, np.int64)
+        self._dist = np.full((n, self._k), np.inf)
+        self._count = np.zeros(n, np.int64)
+        self._margin = np.full(n, -np.inf)  # everything selected anew
+        self._drift_at_select = np.zeros(n)
+        self._cand = np.zeros((n, self._m), np.int64)
+        self._far = np.zeros(n)
+        self._lim = np.zeros(n)
+        self._rate = np.zeros(n)  # last step's decrease of lim
+        self._reach = 0.0
+        self._rebuild(pos)
+
+    def _rebuild(
+        self, pos: npt.NDArray[np.float64], rows: npt.NDArray[np.int64] | None = None
+    ) -> None:
+        """New candidate lists (the nearest ``m`` others) for ``rows`` (all: None)."""
+        n, m = pos.shape[0], self._m
+        self.rebuilds += 1
+        if m >= n - 1:
+            self._cand = _all_others(n)
+            self._far[:] = np.inf
+            self._lim[:] = np.inf
+            return
+        if rows is None:
+            rows = self._all_rows
+            guess = _typical_spacing(pos) * ((m + 1) / (4.0 * np.pi / 3.0)) ** (1.0 / 3.0)
+        else:  # a little beyond where the (m + 1)-th nearest was at the last rebuild
+            guess = 1.05 * self._far[rows]
+        self._cand[rows], self._far[rows] = nearest_others(pos, rows, m, guess)
+        self._lim[rows] = self._far[rows]
+        finite = self._far[np.isfinite(self._far)]
+        self._reach = float(np.percentile(finite, LOCAL_PERCENTILE)) if finite.size else 0.0
+
+
+def _typical_spacing(pos: npt.NDArray[np.float64]) -> float:
+    """(bounding-box volume / N)^(1/3) [m], a rough agent spacing."""
+    extent = np.maximum(pos.max(axis=0) - pos.min(axis=0), 1e-9)
+    return float((np.prod(extent) / pos.shape[0]) ** (1.0 / 3.0))
+
+
+def _all_others(n: int) -> npt.NDArray[np.int64]:
+    """(n, n - 1) every other agent's index, in index order."""
+    grid = np.broadcast_to(np.arange(n - 1), (n, n - 1))
+    return (grid + (grid >= np.arange(n)[:, None])).astype(np.int64)
+
+
+GRID_CELL = 0.5
+"""Cell size of ``nearest_others`` as a fraction of the typical search distance."""
+
+GRID_MAX_CELLS_PER_AGENT = 8
+"""Cap on the cells of the uniform grid of ``_grid_nearest`` (the cell size grows to keep it)."""
+
+
+def nearest_others(
+    pos: npt.NDArray[np.float64],
+    rows: npt.NDArray[np.int64],
+    m: int,
+    guess: float | npt.NDArray[np.float64],
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """The ``m`` nearest other agents of each of ``rows`` (in no particular order), and the
+    distance to the nearest agent left out (m < N - 1), from a uniform grid (cell list).
+
+    Exact for any positions: a row's search covers every cell that meets the cube of half
+    side R around it, so every agent within R is examined; R starts at the row's ``guess``
+    and grows until at least m + 1 others lie within R, which are then the m + 1 nearest.
+    Among agents at the same distance as the (m + 1)-th, lower indices are kept. Coincident
+    agents are ordinary members here (at distance 0).
+
+    Args:
+        pos: (N, 3) positions [m].
+        rows: agents to search for.
+        m: list length, 1 <= m < N - 1.
+        guess: expected distance of the (m + 1)-th nearest [m], one for all or one per row
+            (sets the cell size and the first R; any positive values give the same result).
+    """
+    guesses = np.broadcast_to(np.asarray(guess, dtype=np.float64), rows.shape)
+    guesses = np.where(np.isfinite(guesses) & (guesses > 0), guesses, 1.0)
+    cell = GRID_CELL * float(np.median(guesses))
+    lo, cell, dims = _grid_shape(pos, cell, GRID_MAX_CELLS_PER_AGENT * pos.shape[0])
+    return _grid_nearest(pos, rows, m, lo, cell, dims, np.ascontiguousarray(guesses))
+
+
+@numba.njit(cache=True)
+def _grid_nearest(
+    pos: npt.NDArray[np.float64],
+    rows: npt.NDArray[np.int64],
+    m: int,
+    lo: npt.NDArray[np.float64],
+    cell: float,
+    dims: npt.NDArray[np.int64],
+    guess: npt.NDArray[np.float64],
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    n = pos.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    # cell list: agents sorted by cell (counting sort, stable in index order)
+    key = np.empty(n, np.int64)
+    for j in range(n):
+        cx = min(int((pos[j, 0] - lo[0]) / cell), nx - 1)
+        cy = min(int((pos[j, 1] - lo[1]) / cell), ny - 1)
+        cz = min(int((pos[j, 2] - lo[2]) / cell), nz - 1)
+        key[j] = (cx * ny + cy) * nz + cz
+    start = np.zeros(nx * ny * nz + 1, np.int64)
+    for j in range(n):
+        start[key[j] + 1] += 1
+    for c in range(nx * ny * nz):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for j in range(n):
+        order[fill[key[j]]] = j
+        fill[key[j]] += 1
+    out_idx = np.empty((rows.shape[0], m), np.int64)
+    out_far = np.empty(rows.shape[0])
+    buf_d = np.empty(n)
+    buf_s = np.empty(n)
+    buf_j = np.empty(n, np.int64)
+    for t in range(rows.shape[0]):
+        i = rows[t]
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        reach = guess[t]
+        while True:
+            x0 = max(int((xi - reach - lo[0]) / cell), 0)
+            x1 = min(int((xi + reach - lo[0]) / cell), nx - 1)
+            y0 = max(int((yi - reach - lo[1]) / cell), 0)
+            y1 = min(int((yi + reach - lo[1]) / cell), ny - 1)
+            z0 = max(int((zi - reach - lo[2]) / cell), 0)
+            z1 = min(int((zi + reach - lo[2]) / cell), nz - 1)
+            whole = x0 == 0 and y0 == 0 and z0 == 0 and x1 == nx - 1 and y1 == ny - 1
+            whole = whole and z1 == nz - 1
+            found = 0
+            for cx in range(x0, x1 + 1):
+                for cy in range(y0, y1 + 1):
+                    base = (cx * ny + cy) * nz
+                    for s in range(start[base + z0], start[base + z1 + 1]):
+                        j = order[s]
+                        dx = pos[j, 0] - xi
+                        dy = pos[j, 1] - yi
+                        dz = pos[j, 2] - zi
+                        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+                        if (d <= reach or whole) and j != i:
+                            buf_d[found] = d
+                            buf_j[found] = j
+                            found += 1
+            if found > m:
+                break
+            reach *= 1.4
+        # the (m + 1)-th smallest distance, then the m nearest (ties: lower index first)
+        buf_s[:found] = buf_d[:found]
+        far = _kth_smallest(buf_s[:found], m)
+        kept = 0
+        for s in range(found):
+            if buf_d[s] < far:
+                out_idx[t, kept] = buf_j[s]
+                kept += 1
+        if kept < m:  # buf_j is in cell order, not index order: take ties by lowest index
+            for _ in range(m - kept):
+                best = -1
+                for s in range(found):
+                    if buf_d[s] == far and buf_j[s] >= 0 and (best < 0 or buf_j[s] < buf_j[best]):
+                        best = s
+                out_idx[t, kept] = buf_j[best]
+                buf_j[best] = -1
+                kept += 1
+        out_far[t] = far
+    return out_idx, out_far
+
+
+@numba.njit(cache=True)
+def _kth_smallest(values: npt.NDArray[np.float64], kth: int) -> float:
+    """The ``kth`` smallest (0-based) of ``values``, which it reorders (quickselect)."""
+    left, right = 0, values.shape[0] - 1
+    while left < right:
+        pivot = values[(left + right) // 2]
+        a, b = left, right
+        while a <= b:
+            while values[a] < pivot:
+                a += 1
+            while values[b] > pivot:
+                b -= 1
+            if a <= b:
+                values[a], values[b] = values[b], values[a]
+                a += 1
+                b -= 1
+        if kth <= b:
+            right = b
+        elif kth >= a:
+            left = a
+        else:
+            return values[kth]
+    return values[kth]
+
+
+def _lower_limits(
+    old: npt.NDArray[np.float64],
+    new: npt.NDArray[np.float64],
+    lim: npt.NDArray[np.float64],
+    reach: float,
+    step_drift: float,
+) -> None:
+    """Lower ``lim`` (N,) in place for one step from ``old`` to ``new`` (see NeighbourFinder).
+
+    ``reach`` sets the cell size G (at least ``reach``; larger when the cells would be too
+    many); ``step_drift`` bounds any pair's change (2 max |d_i - mean(d)|).
+    """
+    lo, cell, dims = _grid_shape(old, reach, old.shape[0])
+    _lower_limits_kernel(old, new, lim, lo, cell, dims, step_drift)
+
+
+@numba.njit(cache=True)
+def _grid_shape(
+    pos: npt.NDArray[np.float64], cell: float, max_cells: int
+) -> tuple[npt.NDArray[np.float64], float, npt.NDArray[np.int64]]:
+    """Lower corner, cell size (``cell`` or larger, for at most ``max_cells`` cells) and
+    cells per axis of a uniform grid over ``pos`` (N, 3)."""
+    lo = np.empty(3)
+    extent = np.empty(3)
+    for q in range(3):
+        lo[q] = pos[:, q].min()
+        extent[q] = pos[:, q].max() - lo[q]
+    cell = max(cell, 1e-9 * max(extent.max(), 1.0))
+    while True:
+        total = 1.0
+        for q in range(3):
+            total *= np.floor(extent[q] / cell) + 1.0
+        if total <= max_cells:
+            break
+        cell *= 1.5
+    dims = np.empty(3, np.int64)
+    for q in range(3):
+        dims[q] = int(np.floor(extent[q] / cell)) + 1
+    return lo, cell, dims
+
+
+@numba.njit(cache=True)
+def _lower_limits_kernel(
+    old: npt.NDArray[np.float64],
+    new: npt.NDArray[np.float64],
+    lim: npt.NDArray[np.float64],
+    lo: npt.NDArray[np.float64],
+    cell: float,
+    dims: npt.NDArray[np.int64],
+    step_drift: float,
+) -> None:
+    n = old.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    n_cells = nx * ny * nz
+    key = np.empty(n, np.int64)
+    centre = np.zeros((n_cells, 3))
+    members = np.zeros(n_cells, np.int64)
+    for j in range(n):
+        cx = min(int((old[j, 0] - lo[0]) / cell), nx - 1)
+        cy = min(int((old[j, 1] - lo[1]) / cell), ny - 1)
+        cz = min(int((old[j, 2] - lo[2]) / cell), nz - 1)
+        c = (cx * ny + cy) * nz + cz
+        key[j] = c
+        members[c] += 1
+        for q in range(3):
+            centre[c, q] += new[j, q] - old[j, q]
+    for c in range(n_cells):
+        if members[c] > 0:
+            for q in range(3):
+                centre[c, q] /= members[c]
+    spread = np.zeros(n_cells)  # max |d_j - centre| over the cell
+    own = np.empty(n)  # |d_i - centre of its cell|
+    for j in range(n):
+        c = key[j]
+        s = 0.0
+        for q in range(3):
+            e = new[j, q] - old[j, q] - centre[c, q]
+            s += e * e
+        own[j] = np.sqrt(s)
+        spread[c] = max(spread[c], own[j])
+    block = np.zeros(n_cells)  # max over the 27 cells C' around C of |c_C' - c_C| + e_C'
+    for cx in range(nx):
+        for cy in range(ny):
+            for cz in range(nz):
+                c = (cx * ny + cy) * nz + cz
+                if members[c] == 0:
+                    continue
+                worst = 0.0
+                for ax in range(max(cx - 1, 0), min(cx + 2, nx)):
+                    for ay in range(max(cy - 1, 0), min(cy + 2, ny)):
+                        for az in range(max(cz - 1, 0), min(cz + 2, nz)):
+                            o = (ax * ny + ay) * nz + az
+                            if members[o] == 0:
+                                continue
+                            s = 0.0
+                            for q in range(3):
+                                e = centre[o, q] - centre[c, q]
+                                s += e * e
+                            worst = max(worst, np.sqrt(s) + spread[o])
+                block[c] = worst
+    for i in range(n):
+        local = (own[i] + block[key[i]]) * (1.0 + 1e-9) + 1e-12
+        # pairs closer than G at the start (shrunk by 1e-9: their cells surely touch)
+        near = min(lim[i] - local, cell * (1.0 - 1e-9) - step_drift)
+        lim[i] = max(lim[i] - step_drift, near)
+
+
+@numba.njit(cache=True)
+def _largest_relative_displacement(
+    old: npt.NDArray[np.float64], new: npt.NDArray[np.float64]
+) -> float:
+    """max_i |d_i - mean(d)| of the displacements d = new - old (N, 3)."""
+    n = old.shape[0]
+    mean = np.zeros(3)
+    for i in range(n):
+        for q in range(3):
+            mean[q] += new[i, q] - old[i, q]
+    mean /= n
+    largest = 0.0
+    for i in range(n):
+        s = 0.0
+        for q in range(3):
+            e = new[i, q] - old[i, q] - mean[q]
+            s += e * e
+        largest = max(largest, s)
+    return np.sqrt(largest)
+
+
+@numba.njit(cache=True)
+def _update_rows(
+    pos: npt.NDArray[np.float64],
+    cand: npt.NDArray[np.int64],
+    lims: npt.NDArray[np.float64],
+    rows: npt.NDArray[np.int64],
+    k: int,
+    radius: float,
+    drift: float,
+    drift_at_select: npt.NDArray[np.float64],
+    margin: npt.NDArray[np.float64],
+    idx: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    dist: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]:
+    """Bring the sets of ``rows`` up to date in place (see NeighbourFinder for the bounds).
+
+    A row whose margin still holds keeps its set and gets its members' distances (slack
+    ``inf``). Any other row is selected anew from its candidates: the k nearest with
+    0 < d < radius, ties by index; its new margin is stored, and its slack returned: > 0 when
+    no non-candidate can be a member (the selection is then exact), <= 0 when the candidate
+    list must be renewed.
+    """
+    slack = np.empty(rows.shape[0])
+    best_d = np.empty(k)
+    best_j = np.empty(k, np.int64)
+    dists = np.empty(cand.shape[1])
+    _update_range(
+        pos, cand, lims, rows, 0, rows.shape[0], slack, k, radius, drift,
+        drift_at_select, margin, idx, count, dist, best_d, best_j, dists,
+    )  # fmt: skip
+    return slack
+
+
+@numba.njit(cache=True)
+def _update_range(
+    pos: npt.NDArray[np.float64],
+    cand: npt.NDArray[np.int64],
+    lims: npt.NDArray[np.float64],
+    rows: npt.NDArray[np.int64],
+    lo: int,
+    hi: int,
+    slack: npt.NDArray[np.float64],
+    k: int,
+    radius: float,
+    drift: float,
+    drift_at_select: npt.NDArray[np.float64],
+    margin: npt.NDArray[np.float64],
+    idx: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    dist: npt.NDArray[np.float64],
+    best_d: npt.NDArray[np.float64],
+    best_j: npt.NDArray[np.int64],
+    dists: npt.NDArray[np.float64],
+) -> None:
+    """``_update_rows`` on ``rows[lo:hi]``, slack into ``slack[lo:hi]``. Scratch: ``best_d``
+    (k,), ``best_j`` (k,), ``dists`` (m,). A margin of -inf forces a new selection."""
+    m = cand.shape[1]
+    for t in range(lo, hi):
+        i = rows[t]
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2]
+        c = count[i]
+        if drift - drift_at_select[i] < margin[i]:
+            for p in range(c):
+                j = idx[i, p]
+                dx = pos[j, 0] - xi
+                dy = pos[j, 1] - yi
+                dz = pos[j, 2] - zi
+                dist[i, p] = np.sqrt(dx * dx + dy * dy + dz * dz)
+            slack[t] = np.inf
+            continue
+        lim = lims[i]  # no non-candidate is closer
+        for q in range(m):
+            j = cand[i, q]
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            dz = pos[j, 2] - zi
+            dists[q] = np.sqrt(dx * dx + dy * dy + dz * dz)
+        # 1. is the current set still the k nearest within radius? Members are candidates
+        # (a row is selected anew whenever its list changes), so it is iff no other
+        # candidate is as close as its farthest member (c = k) or within radius (c < k),
+        # and no non-candidate can be (lim).
+        farthest = 0.0
+        coincident_member = False
+        for p in range(c):
+            j = idx[i, p]
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            dz = pos[j, 2] - zi
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            best_d[p] = d
+            farthest = max(farthest, d)
+            coincident_member |= d == 0.0
+        bound = farthest if c == k else radius
+        inside = 0  # candidates with 0 < d <= farthest (c = k) or 0 < d < radius (c < k)
+        nearest_out = lim  # nearest non-member, coincident ones counting as 0
+        for q in range(m):
+            d = dists[q]
+            inside += (d > 0.0) & ((d <= bound) if c == k else (d < bound))
+            nearest_out = min(nearest_out, d if (d > farthest) | (d == 0.0) else np.inf)
+        if c == k:
+            valid = inside == c and farthest < radius and farthest < lim
+        else:
+            valid = inside == c and farthest < radius and lim >= radius
+        if valid and not coincident_member and margin[i] != -np.inf:  # same set and order
+            for p in range(c):
+                dist[i, p] = best_d[p]
+            cnt = c
+        else:  # 2. select anew: insertion keeping (distance, index) order
+            nearest_out = lim
+            cnt = 0
+            for q in range(m):
+                d = dists[q]
+                j = cand[i, q]
+                if d == 0.0:  # coincident: not a neighbour now, may become one next step
+                    nearest_out = 0.0
+                    continue
+                if not d < radius or (
+                    cnt == k and (d > best_d[k - 1] or (d == best_d[k - 1] and j > best_j[k - 1]))
+                ):
+                    nearest_out = min(nearest_out, d)
+                    continue
+                if cnt == k:
+                    nearest_out = min(nearest_out, best_d[k - 1])
+                p = cnt if cnt < k else k - 1
+                while p > 0 and (best_d[p - 1] > d or (best_d[p - 1] == d and best_j[p - 1] > j)):
+                    best_d[p] = best_d[p - 1]
+                    best_j[p] = best_j[p - 1]
+                    p -= 1
+                best_d[p] = d
+                best_j[p] = j
+                if cnt < k:
+                    cnt += 1
+            for p in range(k):
+                if p < cnt:
+                    idx[i, p] = best_j[p]
+                    dist[i, p] = best_d[p]
+                else:
+                    idx[i, p] = -1
+                    dist[i, p] = np.inf
+            count[i] = cnt
+            farthest = best_d[cnt - 1] if cnt > 0 else 0.0
+        drift_at_select[i] = drift
+        if cnt == k:
+            margin[i] = min(0.5 * (nearest_out - farthest), radius - farthest)
+            slack[t] = np.inf if lim == np.inf else lim - farthest
+            continue
+        margin[i] = min(radius - farthest, nearest_out - radius)
+        if lim == np.inf:
+            slack[t] = np.inf
+        elif lim >= radius:
+            slack[t] = lim - radius if lim > radius else 1e-300
+        else:
+            slack[t] = -1.0
