@@ -3,29 +3,15 @@
 import math
 
 import numpy as np
-import pytest
 
 from server.export import write_run_folder
-from server.live import LiveSession
-from server.viewer import Replay, Viewer
+from server.viewer import Replay
 from server.viewer.frames import ned_to_viewer
 from sim.algorithms.olfati_saber import OlfatiSaberParams
 from sim.algorithms.vasarhelyi import VasarhelyiParams
 from sim.config import load_config
 from sim.simulation import run_config
 from tests.helpers import wait_for
-
-
-@pytest.fixture
-def viewer():
-    config = load_config(None, {"swarm.nb_agents": 12, "map.enabled": False, "sim.end_time": 60})
-    session = LiveSession(config, speed=5.0)
-    session.start()
-    view = Viewer(session, port=0)
-    view.start()
-    yield view
-    view.stop()
-    session.stop()
 
 
 def drawn_agents(view):

@@ -3,23 +3,9 @@
 import numpy as np
 import pytest
 
-from server.live import LiveSession
-from server.viewer import Viewer, meshes
+from server.viewer import meshes
 from server.viewer.frames import ned_quaternion_to_viewer, ned_to_viewer
-from sim.config import load_config
 from tests.helpers import wait_for
-
-
-@pytest.fixture
-def viewer():
-    config = load_config(None, {"swarm.nb_agents": 12, "map.enabled": False, "sim.end_time": 60})
-    session = LiveSession(config, speed=5.0)
-    session.start()
-    view = Viewer(session, port=0)
-    view.start()
-    yield view
-    view.stop()
-    session.stop()
 
 
 def fly(view, preset, **changes):

@@ -1,0 +1,20 @@
+"""Fixtures shared by several test modules."""
+
+import pytest
+
+from server.live import LiveSession
+from server.viewer import Viewer
+from sim.config import load_config
+
+
+@pytest.fixture
+def viewer():
+    """A viewer on a free port over a live session of 12 point masses in open sky (speed 5x)."""
+    config = load_config(None, {"swarm.nb_agents": 12, "map.enabled": False, "sim.end_time": 60})
+    session = LiveSession(config, speed=5.0)
+    session.start()
+    view = Viewer(session, port=0)
+    view.start()
+    yield view
+    view.stop()
+    session.stop()
