@@ -517,42 +517,12 @@ def _update_rows(
     no non-candidate can be a member (the selection is then exact), <= 0 when the candidate
     list must be renewed.
     """
+    m = cand.shape[1]
     slack = np.empty(rows.shape[0])
     best_d = np.empty(k)
     best_j = np.empty(k, np.int64)
-    dists = np.empty(cand.shape[1])
-    _update_range(
-        pos, cand, lims, rows, 0, rows.shape[0], slack, k, radius, drift,
-        drift_at_select, margin, idx, count, dist, best_d, best_j, dists,
-    )  # fmt: skip
-    return slack
-
-
-@numba.njit(cache=True)
-def _update_range(
-    pos: npt.NDArray[np.float64],
-    cand: npt.NDArray[np.int64],
-    lims: npt.NDArray[np.float64],
-    rows: npt.NDArray[np.int64],
-    lo: int,
-    hi: int,
-    slack: npt.NDArray[np.float64],
-    k: int,
-    radius: float,
-    drift: float,
-    drift_at_select: npt.NDArray[np.float64],
-    margin: npt.NDArray[np.float64],
-    idx: npt.NDArray[np.int64],
-    count: npt.NDArray[np.int64],
-    dist: npt.NDArray[np.float64],
-    best_d: npt.NDArray[np.float64],
-    best_j: npt.NDArray[np.int64],
-    dists: npt.NDArray[np.float64],
-) -> None:
-    """``_update_rows`` on ``rows[lo:hi]``, slack into ``slack[lo:hi]``. Scratch: ``best_d``
-    (k,), ``best_j`` (k,), ``dists`` (m,). A margin of -inf forces a new selection."""
-    m = cand.shape[1]
-    for t in range(lo, hi):
+    dists = np.empty(m)
+    for t in range(rows.shape[0]):
         i = rows[t]
         xi = pos[i, 0]
         yi = pos[i, 1]
@@ -650,3 +620,4 @@ def _update_range(
             slack[t] = lim - radius if lim > radius else 1e-300
         else:
             slack[t] = -1.0
+    return slack
