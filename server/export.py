@@ -19,12 +19,13 @@ from typing import Any
 import numpy as np
 
 from sim.config import ConfigError
+from sim.mission import MissionRecord
 from sim.record import RunRecord
 
 
-def run_metadata(record: RunRecord) -> dict[str, Any]:
-    """The content of config.json."""
-    return {
+def run_metadata(record: RunRecord | MissionRecord) -> dict[str, Any]:
+    """The content of config.json (``totals`` only for swarm runs)."""
+    meta: dict[str, Any] = {
         "config": record.config,
         "seed": record.config["sim"]["seed"],
         "version": record.version,
@@ -32,8 +33,10 @@ def run_metadata(record: RunRecord) -> dict[str, Any]:
         "steps": record.steps,
         "sim_seconds": record.sim_seconds,
         "wall_seconds": record.wall_seconds,
-        "totals": {k: (v if math.isfinite(v) else None) for k, v in record.totals.items()},
     }
+    if isinstance(record, RunRecord):
+        meta["totals"] = {k: (v if math.isfinite(v) else None) for k, v in record.totals.items()}
+    return meta
 
 
 def write_metrics_csv(record: RunRecord, path: Path) -> None:

@@ -17,6 +17,7 @@ import math
 import sys
 from pathlib import Path
 
+from server.export import run_metadata
 from sim.mission import MissionRecord, load_mission, run_mission
 
 SUMMARY_COLUMNS = ("h", "Va", "chi", "phi", "theta")
@@ -27,19 +28,10 @@ def write_folder(record: MissionRecord, out_dir: Path) -> list[Path]:
     """Write config.json, states.csv and paths.json into ``out_dir`` (created)."""
     out_dir = Path(out_dir).expanduser()
     out_dir.mkdir(parents=True, exist_ok=True)
-    meta = {
-        "config": record.config,
-        "seed": record.config["sim"]["seed"],
-        "version": record.version,
-        "status": record.status,
-        "steps": record.steps,
-        "sim_seconds": record.sim_seconds,
-        "wall_seconds": record.wall_seconds,
-    }
     paths = {**record.plans_data(), "path_kind": record.path[:, 0].astype(int).tolist(),
              "path_radius": record.path[:, 1].tolist()}  # fmt: skip
     files = {
-        "config.json": json.dumps(meta, indent=2),
+        "config.json": json.dumps(run_metadata(record), indent=2),
         "states.csv": record.states_csv(),
         "paths.json": json.dumps(paths),
     }

@@ -9,8 +9,27 @@ import numpy as np
 import numpy.typing as npt
 
 
+class RunTiming:
+    """Simulated time and real-time factor of a record with ``config``, ``steps`` and
+    ``wall_seconds`` (swarm runs and single-drone missions alike)."""
+
+    config: dict[str, Any]
+    steps: int
+    wall_seconds: float
+
+    @property
+    def sim_seconds(self) -> float:
+        """Simulated time covered [s]."""
+        return self.steps * float(self.config["sim"]["dt"])
+
+    @property
+    def rtf(self) -> float:
+        """Real-time factor: wall time / simulated time (lower is faster; SwarmLab's sense)."""
+        return self.wall_seconds / self.sim_seconds if self.sim_seconds > 0 else float("nan")
+
+
 @dataclass
-class RunRecord:
+class RunRecord(RunTiming):
     """Everything a finished (or cancelled) run produced.
 
     Attributes:
@@ -39,16 +58,6 @@ class RunRecord:
     steps: int = 0
     wall_seconds: float = 0.0
     version: str = ""
-
-    @property
-    def sim_seconds(self) -> float:
-        """Simulated time covered [s]."""
-        return self.steps * float(self.config["sim"]["dt"])
-
-    @property
-    def rtf(self) -> float:
-        """Real-time factor: wall time / simulated time (lower is faster; SwarmLab's sense)."""
-        return self.wall_seconds / self.sim_seconds if self.sim_seconds > 0 else float("nan")
 
     def summary(self) -> dict[str, dict[str, float]]:
         """Per series: min, mean and final value (NaN samples ignored; NaN if all are)."""

@@ -28,6 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 from sim.mission.guidance import Plan
+from sim.record import RunTiming
 
 Array = npt.NDArray[np.float64]
 
@@ -53,7 +54,7 @@ def columns_of(drone: str) -> tuple[str, ...]:
 
 
 @dataclass
-class MissionRecord:
+class MissionRecord(RunTiming):
     """Everything a finished (or cancelled) mission produced.
 
     Attributes:
@@ -79,16 +80,6 @@ class MissionRecord:
     steps: int = 0
     wall_seconds: float = 0.0
     version: str = ""
-
-    @property
-    def sim_seconds(self) -> float:
-        """Simulated time covered [s]."""
-        return self.steps * float(self.config["sim"]["dt"])
-
-    @property
-    def rtf(self) -> float:
-        """Real-time factor: wall time / simulated time."""
-        return self.wall_seconds / self.sim_seconds if self.sim_seconds > 0 else float("nan")
 
     def states_csv(self) -> str:
         """The states as CSV text: a ``time`` column [s], then :attr:`states` in order."""
