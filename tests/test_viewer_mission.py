@@ -9,14 +9,21 @@ from tests.helpers import wait_for
 
 
 def fly(view, preset, **changes):
-    """Choose ``preset``, apply ``changes`` through the widgets, fly; the mission shown."""
+    """Choose ``preset``, apply ``changes`` through the widgets, fly; the mission once its
+    scene is built (the frame loop opens it, then builds it on the same tick)."""
     form = view.gui.drone.form
     form.preset_box.value = preset
     for key, value in changes.items():
         form.controls[key].handle.value = value
     assert form.overrides == changes
     view.fly_mission(form.config, form.name)
-    assert wait_for(lambda: view.mission is not None and view.mission.name == form.name, 30)
+    def shown():
+        mission = view.mission
+        return mission is not None and mission.name == form.name and (
+            view.mission_scene.shown_key == mission.key
+        )
+
+    assert wait_for(shown, 30)
     return view.mission
 
 

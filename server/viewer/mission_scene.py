@@ -52,6 +52,7 @@ class MissionScene:
         self._trail_k = -1
         self._last_trail_send = -np.inf
         self._posed: tuple[int, float] | None = None
+        self.shown_key: tuple[str, int] | None = None  # the key of the replay built last
 
     def build(self, replay: MissionReplay) -> None:
         """Replace the whole scene with ``replay``'s and point every camera at it."""
@@ -99,6 +100,7 @@ class MissionScene:
         look_at_from_south(self._server, centre, extent * 1.1)
         self._server.initial_camera.far = max(extent * 10, DEFAULT_FAR)
         point_cameras(self._server)
+        self.shown_key = replay.key
 
     def _add_follower_path(self, replay: MissionReplay, extent: float) -> None:
         m = replay.config.mission
