@@ -10,6 +10,10 @@ ENV PYTHONUNBUFFERED=1 \
     SWARMLAB_DB_PATH=/data/swarmlab-runs.sqlite3
 
 WORKDIR /app
+# OpenMP runtime: the simulation kernels' threads (sim/parallel.py)
+RUN apt-get update -qq \
+    && apt-get install -y -qq --no-install-recommends libgomp1 \
+    && rm -rf /var/lib/apt/lists/*
 COPY pyproject.toml README.md ./
 COPY sim ./sim
 COPY server ./server

@@ -25,6 +25,7 @@ import sim
 from sim.algorithms import known_algorithms
 from sim.config import ConfigError, load_config
 from sim.dynamics import known_dynamics
+from sim.parallel import set_threads, threads
 from sim.simulation import Simulation
 
 DEFAULT_AGENTS = (2, 4, 8, 16, 32, 64, 128, 256, 512, 1024)
@@ -44,6 +45,12 @@ def add_bench_parser(sub: Any) -> None:
     )
     bench.add_argument("--dynamics", default="point_mass", help="a dynamics name or all")
     bench.add_argument("--duration", type=float, default=20.0, help="simulated seconds (20)")
+    bench.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="kernel threads (default: NUMBA_NUM_THREADS, every core)",
+    )
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
     bench.add_argument(
         "--plot",
@@ -104,6 +111,7 @@ def bench_row(algorithm: str, dynamics: str, agents: int, duration: float) -> di
         "wall_seconds": wall,
         "steps_per_second": steps / wall,
         "rtf": wall / sim_seconds,
+        "threads": threads(),
     }
 
 
@@ -114,8 +122,36 @@ def run_bench_command(args: argparse.Namespace) -> int:
     agents = _agents(args.agents)
     if not args.duration > 0:
         raise ConfigError("--duration: must be > 0")
+    if args.threads is not None and args.threads < 1:
+        raise ConfigError(f"--threads: must be >= 1, got {args.threads}")
+    before = threads()
+    if args.threads is not None:
+        set_threads(args.threads)
+    try:
+        rows = _bench_rows(args, algorithms, dynamics, agents)
+    finally:
+        set_threads(before)  # numba's setting belongs to the calling thread; give it back
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    if args.plot is not None:
+        from server.plots import plot_bench
+
+        machine = machine_description()
+        plot_bench(rows, args.plot, machine=machine)
+        csv_path = args.plot.with_suffix(".csv")
+        write_bench_csv(rows, csv_path, machine=machine)
+        if not args.json:
+            print(f"wrote {args.plot} and {csv_path}")
+    return 0
+
+
+def _bench_rows(
+    args: argparse.Namespace, algorithms: list[str], dynamics: list[str], agents: list[int]
+) -> list[dict[str, Any]]:
+    """Time every row, printing the table as it goes (unless ``--json``)."""
     rows = []
     if not args.json:
+        print(f"kernel threads: {threads()}")
         print(
             f"{'algorithm':<14}{'dynamics':<12}{'agents':>8}{'steps':>8}{'steps/s':>10}{'RTF':>10}"
         )
@@ -130,18 +166,7 @@ def run_bench_command(args: argparse.Namespace) -> int:
                         f"{row['steps_per_second']:>10.0f}{row['rtf']:>10.4f}",
                         flush=True,
                     )
-    if args.json:
-        print(json.dumps(rows, indent=1))
-    if args.plot is not None:
-        from server.plots import plot_bench
-
-        machine = machine_description()
-        plot_bench(rows, args.plot, machine=machine)
-        csv_path = args.plot.with_suffix(".csv")
-        write_bench_csv(rows, csv_path, machine=machine)
-        if not args.json:
-            print(f"wrote {args.plot} and {csv_path}")
-    return 0
+    return rows
 
 
 def machine_description() -> str:

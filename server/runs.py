@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import multiprocessing as mp
+import os
 import signal
 import threading
 import time
@@ -35,6 +36,7 @@ from typing import Any
 from server.settings import Settings
 from server.store import NewRun, RunResult, RunStore, new_run_id
 from sim.config import Config, ConfigError, validate_config
+from sim.parallel import set_threads
 from sim.simulation import Simulation, SimulationDiverged
 
 log = logging.getLogger(__name__)
@@ -84,9 +86,16 @@ def check_limits(config: Config, settings: Settings) -> None:
 # ---------------------------------------------------------------------------- worker side
 
 
-def _worker_main(conn: Connection, cancel: Event) -> None:
-    """Body of a worker process: run the configs received on ``conn`` until ``None``."""
+def worker_threads(workers: int) -> int:
+    """Kernel threads per worker: the cores shared out, so busy workers do not oversubscribe."""
+    return max(1, (os.cpu_count() or 1) // workers)
+
+
+def _worker_main(conn: Connection, cancel: Event, threads: int) -> None:
+    """Body of a worker process: run the configs received on ``conn`` until ``None``, each on
+    ``threads`` kernel threads."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    set_threads(threads)
     while True:
         try:
             task = conn.recv()
@@ -352,7 +361,7 @@ class RunManager:
         parent, child = self._ctx.Pipe()
         process = self._ctx.Process(
             target=_worker_main,
-            args=(child, slot.cancel),
+            args=(child, slot.cancel, worker_threads(len(self._slots))),
             name=f"swarmlab-worker-{slot.index}",
             daemon=True,
         )

@@ -12,6 +12,7 @@ import numpy as np
 import numpy.typing as npt
 
 from sim.neighbors import Neighbours, select_neighbours
+from sim.parallel import PARALLEL, chunk_range, n_chunks
 
 CANDIDATES = 32
 """Candidates kept per agent between two rebuilds of its candidate list."""
@@ -65,9 +66,8 @@ class NeighbourFinder:
       within r, below the cap) and lim_i is beyond it; members are always candidates, as a
       row is selected anew whenever its list changes. Else it is selected anew.
 
-    Each step one compiled kernel does this for every agent, on one thread: it costs about
-    0.1 to 0.2 us per agent, and waking a second thread each step cost more than it saved on
-    a shared 2-core machine (numba's and BLAS's thread pools then compete). The sets equal
+    Each step one compiled kernel does this for every agent, chunks of rows in parallel
+    (:mod:`sim.parallel`): about 0.1 to 0.2 us of one core per agent. The sets equal
     :func:`select_neighbours` at every step (tests check it); rows are nearest-first as of
     the agent's last selection.
 
@@ -256,7 +256,7 @@ def nearest_others(
     return _grid_nearest(pos, rows, m, lo, cell, dims, np.ascontiguousarray(guesses))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=PARALLEL)
 def _grid_nearest(
     pos: npt.NDArray[np.float64],
     rows: npt.NDArray[np.int64],
@@ -287,58 +287,84 @@ def _grid_nearest(
         fill[key[j]] += 1
     out_idx = np.empty((rows.shape[0], m), np.int64)
     out_far = np.empty(rows.shape[0])
-    buf_d = np.empty(n)
-    buf_s = np.empty(n)
-    buf_j = np.empty(n, np.int64)
-    for t in range(rows.shape[0]):
-        i = rows[t]
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        reach = guess[t]
-        while True:
-            x0 = max(int((xi - reach - lo[0]) / cell), 0)
-            x1 = min(int((xi + reach - lo[0]) / cell), nx - 1)
-            y0 = max(int((yi - reach - lo[1]) / cell), 0)
-            y1 = min(int((yi + reach - lo[1]) / cell), ny - 1)
-            z0 = max(int((zi - reach - lo[2]) / cell), 0)
-            z1 = min(int((zi + reach - lo[2]) / cell), nz - 1)
-            whole = x0 == 0 and y0 == 0 and z0 == 0 and x1 == nx - 1 and y1 == ny - 1
-            whole = whole and z1 == nz - 1
-            found = 0
-            for cx in range(x0, x1 + 1):
-                for cy in range(y0, y1 + 1):
-                    base = (cx * ny + cy) * nz
-                    for s in range(start[base + z0], start[base + z1 + 1]):
-                        j = order[s]
-                        dx = pos[j, 0] - xi
-                        dy = pos[j, 1] - yi
-                        dz = pos[j, 2] - zi
-                        d = np.sqrt(dx * dx + dy * dy + dz * dz)
-                        if (d <= reach or whole) and j != i:
-                            buf_d[found] = d
-                            buf_j[found] = j
-                            found += 1
-            if found > m:
-                break
-            reach *= 1.4
-        # the (m + 1)-th smallest distance, then the m nearest (ties: lower index first)
-        buf_s[:found] = buf_d[:found]
-        far = _kth_smallest(buf_s[:found], m)
-        kept = 0
-        for s in range(found):
-            if buf_d[s] < far:
-                out_idx[t, kept] = buf_j[s]
-                kept += 1
-        if kept < m:  # buf_j is in cell order, not index order: take ties by lowest index
-            for _ in range(m - kept):
-                best = -1
-                for s in range(found):
-                    if buf_d[s] == far and buf_j[s] >= 0 and (best < 0 or buf_j[s] < buf_j[best]):
-                        best = s
-                out_idx[t, kept] = buf_j[best]
-                buf_j[best] = -1
-                kept += 1
-        out_far[t] = far
+    chunks = n_chunks(rows.shape[0])
+    for chunk in numba.prange(chunks):  # rows are independent; one scratch set per chunk
+        buf_d = np.empty(n)
+        buf_s = np.empty(n)
+        buf_j = np.empty(n, np.int64)
+        start_t, stop_t = chunk_range(rows.shape[0], chunks, chunk)
+        for t in range(start_t, stop_t):
+            out_far[t] = _nearest_row(
+                rows[t], pos, m, lo, cell, dims, guess[t], start, order, out_idx[t], buf_d,
+                buf_s, buf_j,
+            )  # fmt: skip
     return out_idx, out_far
+
+
+@numba.njit(cache=True, inline="always")
+def _nearest_row(
+    i: int,
+    pos: npt.NDArray[np.float64],
+    m: int,
+    lo: npt.NDArray[np.float64],
+    cell: float,
+    dims: npt.NDArray[np.int64],
+    reach: float,
+    start: npt.NDArray[np.int64],
+    order: npt.NDArray[np.int64],
+    out_idx: npt.NDArray[np.int64],
+    buf_d: npt.NDArray[np.float64],
+    buf_s: npt.NDArray[np.float64],
+    buf_j: npt.NDArray[np.int64],
+) -> float:
+    """Agent ``i``'s row of ``_grid_nearest``: its m nearest into ``out_idx`` (m,), and the
+    (m + 1)-th nearest distance returned; the search starts at half side ``reach``."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+    while True:
+        x0 = max(int((xi - reach - lo[0]) / cell), 0)
+        x1 = min(int((xi + reach - lo[0]) / cell), nx - 1)
+        y0 = max(int((yi - reach - lo[1]) / cell), 0)
+        y1 = min(int((yi + reach - lo[1]) / cell), ny - 1)
+        z0 = max(int((zi - reach - lo[2]) / cell), 0)
+        z1 = min(int((zi + reach - lo[2]) / cell), nz - 1)
+        whole = x0 == 0 and y0 == 0 and z0 == 0 and x1 == nx - 1 and y1 == ny - 1
+        whole = whole and z1 == nz - 1
+        found = 0
+        for cx in range(x0, x1 + 1):
+            for cy in range(y0, y1 + 1):
+                base = (cx * ny + cy) * nz
+                for s in range(start[base + z0], start[base + z1 + 1]):
+                    j = order[s]
+                    dx = pos[j, 0] - xi
+                    dy = pos[j, 1] - yi
+                    dz = pos[j, 2] - zi
+                    d = np.sqrt(dx * dx + dy * dy + dz * dz)
+                    if (d <= reach or whole) and j != i:
+                        buf_d[found] = d
+                        buf_j[found] = j
+                        found += 1
+        if found > m:
+            break
+        reach *= 1.4
+    # the (m + 1)-th smallest distance, then the m nearest (ties: lower index first)
+    buf_s[:found] = buf_d[:found]
+    far = _kth_smallest(buf_s[:found], m)
+    kept = 0
+    for s in range(found):
+        if buf_d[s] < far:
+            out_idx[kept] = buf_j[s]
+            kept += 1
+    if kept < m:  # buf_j is in cell order, not index order: take ties by lowest index
+        for _ in range(m - kept):
+            best = -1
+            for s in range(found):
+                if buf_d[s] == far and buf_j[s] >= 0 and (best < 0 or buf_j[s] < buf_j[best]):
+                    best = s
+            out_idx[kept] = buf_j[best]
+            buf_j[best] = -1
+            kept += 1
+    return far
 
 
 @numba.njit(cache=True)
@@ -494,7 +520,7 @@ def _largest_relative_displacement(
     return np.sqrt(largest)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=PARALLEL)
 def _update_rows(
     pos: npt.NDArray[np.float64],
     cand: npt.NDArray[np.int64],
@@ -515,109 +541,134 @@ def _update_rows(
     ``inf``). Any other row is selected anew from its candidates: the k nearest with
     0 < d < radius, ties by index; its new margin is stored, and its slack returned: > 0 when
     no non-candidate can be a member (the selection is then exact), <= 0 when the candidate
-    list must be renewed.
+    list must be renewed. Rows are independent; chunks of them run in parallel (sim.parallel).
     """
+    n_rows = rows.shape[0]
+    slack = np.empty(n_rows)
+    chunks = n_chunks(n_rows)
+    for chunk in numba.prange(chunks):  # one scratch set per chunk
+        best_d = np.empty(k)
+        best_j = np.empty(k, np.int64)
+        dists = np.empty(cand.shape[1])
+        start, stop = chunk_range(n_rows, chunks, chunk)
+        for t in range(start, stop):
+            slack[t] = _update_row(
+                rows[t], pos, cand, lims, k, radius, drift, drift_at_select, margin, idx,
+                count, dist, best_d, best_j, dists,
+            )  # fmt: skip
+    return slack
+
+
+@numba.njit(cache=True, inline="always")
+def _update_row(
+    i: int,
+    pos: npt.NDArray[np.float64],
+    cand: npt.NDArray[np.int64],
+    lims: npt.NDArray[np.float64],
+    k: int,
+    radius: float,
+    drift: float,
+    drift_at_select: npt.NDArray[np.float64],
+    margin: npt.NDArray[np.float64],
+    idx: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    dist: npt.NDArray[np.float64],
+    best_d: npt.NDArray[np.float64],
+    best_j: npt.NDArray[np.int64],
+    dists: npt.NDArray[np.float64],
+) -> float:
+    """Row ``i`` of ``_update_rows`` (its slack); ``best_d``, ``best_j``, ``dists`` are scratch."""
     m = cand.shape[1]
-    slack = np.empty(rows.shape[0])
-    best_d = np.empty(k)
-    best_j = np.empty(k, np.int64)
-    dists = np.empty(m)
-    for t in range(rows.shape[0]):
-        i = rows[t]
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        zi = pos[i, 2]
-        c = count[i]
-        if drift - drift_at_select[i] < margin[i]:
-            for p in range(c):
-                j = idx[i, p]
-                dx = pos[j, 0] - xi
-                dy = pos[j, 1] - yi
-                dz = pos[j, 2] - zi
-                dist[i, p] = np.sqrt(dx * dx + dy * dy + dz * dz)
-            slack[t] = np.inf
-            continue
-        lim = lims[i]  # no non-candidate is closer
-        for q in range(m):
-            j = cand[i, q]
-            dx = pos[j, 0] - xi
-            dy = pos[j, 1] - yi
-            dz = pos[j, 2] - zi
-            dists[q] = np.sqrt(dx * dx + dy * dy + dz * dz)
-        # 1. is the current set still the k nearest within radius? Members are candidates
-        # (a row is selected anew whenever its list changes), so it is iff no other
-        # candidate is as close as its farthest member (c = k) or within radius (c < k),
-        # and no non-candidate can be (lim).
-        farthest = 0.0
-        coincident_member = False
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    zi = pos[i, 2]
+    c = count[i]
+    if drift - drift_at_select[i] < margin[i]:
         for p in range(c):
             j = idx[i, p]
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
             dz = pos[j, 2] - zi
-            d = np.sqrt(dx * dx + dy * dy + dz * dz)
-            best_d[p] = d
-            farthest = max(farthest, d)
-            coincident_member |= d == 0.0
-        bound = farthest if c == k else radius
-        inside = 0  # candidates with 0 < d <= farthest (c = k) or 0 < d < radius (c < k)
-        nearest_out = lim  # nearest non-member, coincident ones counting as 0
+            dist[i, p] = np.sqrt(dx * dx + dy * dy + dz * dz)
+        return np.inf
+    lim = lims[i]  # no non-candidate is closer
+    for q in range(m):
+        j = cand[i, q]
+        dx = pos[j, 0] - xi
+        dy = pos[j, 1] - yi
+        dz = pos[j, 2] - zi
+        dists[q] = np.sqrt(dx * dx + dy * dy + dz * dz)
+    # 1. is the current set still the k nearest within radius? Members are candidates
+    # (a row is selected anew whenever its list changes), so it is iff no other
+    # candidate is as close as its farthest member (c = k) or within radius (c < k),
+    # and no non-candidate can be (lim).
+    farthest = 0.0
+    coincident_member = False
+    for p in range(c):
+        j = idx[i, p]
+        dx = pos[j, 0] - xi
+        dy = pos[j, 1] - yi
+        dz = pos[j, 2] - zi
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        best_d[p] = d
+        farthest = max(farthest, d)
+        coincident_member |= d == 0.0
+    bound = farthest if c == k else radius
+    inside = 0  # candidates with 0 < d <= farthest (c = k) or 0 < d < radius (c < k)
+    nearest_out = lim  # nearest non-member, coincident ones counting as 0
+    for q in range(m):
+        d = dists[q]
+        inside += (d > 0.0) & ((d <= bound) if c == k else (d < bound))
+        nearest_out = min(nearest_out, d if (d > farthest) | (d == 0.0) else np.inf)
+    if c == k:
+        valid = inside == c and farthest < radius and farthest < lim
+    else:
+        valid = inside == c and farthest < radius and lim >= radius
+    if valid and not coincident_member and margin[i] != -np.inf:  # same set and order
+        for p in range(c):
+            dist[i, p] = best_d[p]
+        cnt = c
+    else:  # 2. select anew: insertion keeping (distance, index) order
+        nearest_out = lim
+        cnt = 0
         for q in range(m):
             d = dists[q]
-            inside += (d > 0.0) & ((d <= bound) if c == k else (d < bound))
-            nearest_out = min(nearest_out, d if (d > farthest) | (d == 0.0) else np.inf)
-        if c == k:
-            valid = inside == c and farthest < radius and farthest < lim
-        else:
-            valid = inside == c and farthest < radius and lim >= radius
-        if valid and not coincident_member and margin[i] != -np.inf:  # same set and order
-            for p in range(c):
+            j = cand[i, q]
+            if d == 0.0:  # coincident: not a neighbour now, may become one next step
+                nearest_out = 0.0
+                continue
+            if not d < radius or (
+                cnt == k and (d > best_d[k - 1] or (d == best_d[k - 1] and j > best_j[k - 1]))
+            ):
+                nearest_out = min(nearest_out, d)
+                continue
+            if cnt == k:
+                nearest_out = min(nearest_out, best_d[k - 1])
+            p = cnt if cnt < k else k - 1
+            while p > 0 and (best_d[p - 1] > d or (best_d[p - 1] == d and best_j[p - 1] > j)):
+                best_d[p] = best_d[p - 1]
+                best_j[p] = best_j[p - 1]
+                p -= 1
+            best_d[p] = d
+            best_j[p] = j
+            if cnt < k:
+                cnt += 1
+        for p in range(k):
+            if p < cnt:
+                idx[i, p] = best_j[p]
                 dist[i, p] = best_d[p]
-            cnt = c
-        else:  # 2. select anew: insertion keeping (distance, index) order
-            nearest_out = lim
-            cnt = 0
-            for q in range(m):
-                d = dists[q]
-                j = cand[i, q]
-                if d == 0.0:  # coincident: not a neighbour now, may become one next step
-                    nearest_out = 0.0
-                    continue
-                if not d < radius or (
-                    cnt == k and (d > best_d[k - 1] or (d == best_d[k - 1] and j > best_j[k - 1]))
-                ):
-                    nearest_out = min(nearest_out, d)
-                    continue
-                if cnt == k:
-                    nearest_out = min(nearest_out, best_d[k - 1])
-                p = cnt if cnt < k else k - 1
-                while p > 0 and (best_d[p - 1] > d or (best_d[p - 1] == d and best_j[p - 1] > j)):
-                    best_d[p] = best_d[p - 1]
-                    best_j[p] = best_j[p - 1]
-                    p -= 1
-                best_d[p] = d
-                best_j[p] = j
-                if cnt < k:
-                    cnt += 1
-            for p in range(k):
-                if p < cnt:
-                    idx[i, p] = best_j[p]
-                    dist[i, p] = best_d[p]
-                else:
-                    idx[i, p] = -1
-                    dist[i, p] = np.inf
-            count[i] = cnt
-            farthest = best_d[cnt - 1] if cnt > 0 else 0.0
-        drift_at_select[i] = drift
-        if cnt == k:
-            margin[i] = min(0.5 * (nearest_out - farthest), radius - farthest)
-            slack[t] = np.inf if lim == np.inf else lim - farthest
-            continue
-        margin[i] = min(radius - farthest, nearest_out - radius)
-        if lim == np.inf:
-            slack[t] = np.inf
-        elif lim >= radius:
-            slack[t] = lim - radius if lim > radius else 1e-300
-        else:
-            slack[t] = -1.0
-    return slack
+            else:
+                idx[i, p] = -1
+                dist[i, p] = np.inf
+        count[i] = cnt
+        farthest = best_d[cnt - 1] if cnt > 0 else 0.0
+    drift_at_select[i] = drift
+    if cnt == k:
+        margin[i] = min(0.5 * (nearest_out - farthest), radius - farthest)
+        return np.inf if lim == np.inf else lim - farthest
+    margin[i] = min(radius - farthest, nearest_out - radius)
+    if lim == np.inf:
+        return np.inf
+    if lim >= radius:
+        return lim - radius if lim > radius else 1e-300
+    return -1.0

@@ -77,9 +77,20 @@ def test_bench_json_rows(capsys):
     }
 
 
+def test_bench_threads_are_reported_and_given_back(capsys):
+    from sim.parallel import threads
+
+    before = threads()
+    assert main(["bench", "--agents", "200", "--duration", "0.1", "--threads", "1", "--json"]) == 0
+    assert [row["threads"] for row in json.loads(capsys.readouterr().out)] == [1, 1]
+    assert threads() == before
+
+
 def test_bench_rejects_bad_options(capsys):
     assert main(["bench", "--agents", "two"]) == 2
     assert "--agents" in capsys.readouterr().err
+    assert main(["bench", "--threads", "0"]) == 2
+    assert "--threads" in capsys.readouterr().err
     assert main(["bench", "--algorithm", "flocky"]) == 2
     assert "--algorithm" in capsys.readouterr().err
 

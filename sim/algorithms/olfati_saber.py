@@ -25,6 +25,7 @@ import numpy.typing as npt
 from sim._params import FrozenModel, param
 from sim.algorithms.common import add_noise, saturate
 from sim.algorithms.registry import AlgorithmInput, register_algorithm
+from sim.parallel import PARALLEL
 
 UP = np.array([1.0, 1.0, -1.0])
 """Multiplying a NED vector by UP gives (north, east, up) and back."""
@@ -158,7 +159,7 @@ def _beta_agent(
         acc[q] += weight * (g_q * q_hat[q] + g_g * gp) + c_vm_obs * (p_hat - v[q])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=PARALLEL)
 def acceleration(
     pos: npt.NDArray[np.float64],
     vel: npt.NDArray[np.float64],
@@ -188,12 +189,12 @@ def acceleration(
     Inputs are in (north, east, up). ``velocity_matching``: 0 none (migration supplies the
     navigation term), 1 c_vm sum_j (v_j - v_i), 2 SwarmLab's linear-indexing variant (Q3):
     c_vm times element j (column-major) of the 3 x N matrix V - v_i, added to all axes.
-    ``arena`` rows are (low, high) per axis in the same frame.
+    ``arena`` rows are (low, high) per axis in the same frame. Agents run in parallel
+    (sim.parallel).
     """
     n = pos.shape[0]
     out = np.zeros((n, 3))
-    centre = np.zeros(3)
-    for i in range(n):
+    for i in numba.prange(n):
         # local copies and accumulators (same operations in the same order as out[i] += ...)
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
         ox = 0.0
@@ -263,13 +264,11 @@ def acceleration(
                 k,
             )
         for c in range(cylinders.shape[0]):
-            centre[0] = cylinders[c, 0]
-            centre[1] = cylinders[c, 1]
             _beta_agent(
                 out[i],
                 pos[i],
                 vel[i],
-                centre,
+                cylinders[c],  # (north, east, radius): the centre's first two axes
                 cylinders[c, 2],
                 u_ref,
                 2,

@@ -26,6 +26,7 @@ import numpy.typing as npt
 from sim._params import FrozenModel, param
 from sim.algorithms.common import add_noise, navigation_velocity, saturate
 from sim.algorithms.registry import AlgorithmInput, register_algorithm
+from sim.parallel import PARALLEL, chunk_range, n_chunks
 
 
 class VasarhelyiParams(FrozenModel):
@@ -89,7 +90,7 @@ def _shill(
             out[i, k] += gain * (shill_vel[k] - vel_i[k])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=PARALLEL)
 def interaction_velocity(
     pos: npt.NDArray[np.float64],
     vel: npt.NDArray[np.float64],
@@ -115,68 +116,76 @@ def interaction_velocity(
     """(N, 3) sum v_rep + v_fric + v_wall + v_obs of spec §6.2–6.5 [m/s], NED.
 
     ``friction_sign`` is +1 for SwarmLab's (v_i - v_j) direction and -1 for (v_j - v_i).
+    Chunks of agents run in parallel (sim.parallel).
     """
     n = pos.shape[0]
     out = np.zeros((n, 3))
-    shill_vel = np.zeros(3)
-    for i in range(n):
-        # local copies and accumulators (same operations in the same order as out[i] += ...)
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        vxi, vyi, vzi = vel[i, 0], vel[i, 1], vel[i, 2]
-        ox = 0.0
-        oy = 0.0
-        oz = 0.0
-        for m in range(nbr_count[i]):
-            j = nbr_idx[i, m]
-            dx = pos[j, 0] - xi
-            dy = pos[j, 1] - yi
-            dz = pos[j, 2] - zi
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            g = p_rep * (d - r0_rep) / d
-            ox += g * dx
-            oy += g * dy
-            oz += g * dz
-            ux = vxi - vel[j, 0]
-            uy = vyi - vel[j, 1]
-            uz = vzi - vel[j, 2]
-            v_ij = math.sqrt(ux * ux + uy * uy + uz * uz)
-            limit = max(braking_curve(d - r0_fric, a_fric, p_fric), v_fric)
-            if v_ij > limit:
-                g = friction_sign * c_fric * (v_ij - limit) / v_ij
-                ox += g * ux
-                oy += g * uy
-                oz += g * uz
-        out[i, 0] = ox
-        out[i, 1] = oy
-        out[i, 2] = oz
-        if use_arena:
-            for k in range(3):
-                for side in range(2):
-                    shill_vel[:] = 0.0
-                    shill_vel[k] = v_shill if side == 0 else -v_shill
-                    dist = abs(pos[i, k] - arena[k, side])
-                    _shill(out, i, vel[i], shill_vel, 3, dist, r0_shill, a_shill, p_shill)
-        for s in range(spheres.shape[0]):
-            ex = pos[i, 0] - spheres[s, 0]
-            ey = pos[i, 1] - spheres[s, 1]
-            ez = pos[i, 2] - spheres[s, 2]
-            dc = math.sqrt(ex * ex + ey * ey + ez * ez)
-            if dc == 0.0:
-                continue
-            shill_vel[0] = v_shill * ex / dc
-            shill_vel[1] = v_shill * ey / dc
-            shill_vel[2] = v_shill * ez / dc
-            _shill(out, i, vel[i], shill_vel, 3, dc - spheres[s, 3], r0_shill, a_shill, p_shill)
-        for c in range(cylinders.shape[0]):
-            ex = pos[i, 0] - cylinders[c, 0]
-            ey = pos[i, 1] - cylinders[c, 1]
-            dc = math.sqrt(ex * ex + ey * ey)
-            if dc == 0.0:
-                continue
-            shill_vel[0] = v_shill * ex / dc
-            shill_vel[1] = v_shill * ey / dc
-            shill_vel[2] = 0.0
-            _shill(out, i, vel[i], shill_vel, 2, dc - cylinders[c, 2], r0_shill, a_shill, p_shill)
+    chunks = n_chunks(n)
+    for chunk in numba.prange(chunks):  # agents are independent; one scratch per chunk
+        shill_vel = np.empty(3)
+        start, stop = chunk_range(n, chunks, chunk)
+        for i in range(start, stop):
+            # local copies and accumulators (same operations in the same order as out[i] += ...)
+            xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+            vxi, vyi, vzi = vel[i, 0], vel[i, 1], vel[i, 2]
+            ox = 0.0
+            oy = 0.0
+            oz = 0.0
+            for m in range(nbr_count[i]):
+                j = nbr_idx[i, m]
+                dx = pos[j, 0] - xi
+                dy = pos[j, 1] - yi
+                dz = pos[j, 2] - zi
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                g = p_rep * (d - r0_rep) / d
+                ox += g * dx
+                oy += g * dy
+                oz += g * dz
+                ux = vxi - vel[j, 0]
+                uy = vyi - vel[j, 1]
+                uz = vzi - vel[j, 2]
+                v_ij = math.sqrt(ux * ux + uy * uy + uz * uz)
+                limit = max(braking_curve(d - r0_fric, a_fric, p_fric), v_fric)
+                if v_ij > limit:
+                    g = friction_sign * c_fric * (v_ij - limit) / v_ij
+                    ox += g * ux
+                    oy += g * uy
+                    oz += g * uz
+            out[i, 0] = ox
+            out[i, 1] = oy
+            out[i, 2] = oz
+            if use_arena:
+                for k in range(3):
+                    for side in range(2):
+                        shill_vel[:] = 0.0
+                        shill_vel[k] = v_shill if side == 0 else -v_shill
+                        dist = abs(pos[i, k] - arena[k, side])
+                        _shill(out, i, vel[i], shill_vel, 3, dist, r0_shill, a_shill, p_shill)
+            for s in range(spheres.shape[0]):
+                ex = pos[i, 0] - spheres[s, 0]
+                ey = pos[i, 1] - spheres[s, 1]
+                ez = pos[i, 2] - spheres[s, 2]
+                dc = math.sqrt(ex * ex + ey * ey + ez * ez)
+                if dc == 0.0:
+                    continue
+                shill_vel[0] = v_shill * ex / dc
+                shill_vel[1] = v_shill * ey / dc
+                shill_vel[2] = v_shill * ez / dc
+                _shill(
+                    out, i, vel[i], shill_vel, 3, dc - spheres[s, 3], r0_shill, a_shill, p_shill
+                )
+            for c in range(cylinders.shape[0]):
+                ex = pos[i, 0] - cylinders[c, 0]
+                ey = pos[i, 1] - cylinders[c, 1]
+                dc = math.sqrt(ex * ex + ey * ey)
+                if dc == 0.0:
+                    continue
+                shill_vel[0] = v_shill * ex / dc
+                shill_vel[1] = v_shill * ey / dc
+                shill_vel[2] = 0.0
+                _shill(
+                    out, i, vel[i], shill_vel, 2, dc - cylinders[c, 2], r0_shill, a_shill, p_shill
+                )
     return out
 
 

@@ -1,0 +1,59 @@
+"""The kernels' threads: chunks cover every agent once, and threads never change a result."""
+
+import threading
+
+import numba
+import numpy as np
+import pytest
+
+from sim import parallel
+from sim.config import load_config
+from sim.simulation import Simulation
+
+
+@pytest.mark.parametrize("n", [0, 1, 63, 64, 130, 1000, 1024, 10_007])
+def test_chunks_cover_every_agent_exactly_once(n):
+    chunks = parallel.n_chunks(n)
+    assert 1 <= chunks <= parallel.CHUNKS
+    covered = np.concatenate(
+        [np.arange(*parallel.chunk_range(n, chunks, c)) for c in range(chunks)]
+    )
+    assert np.array_equal(covered, np.arange(n))
+
+
+def test_a_thread_safe_layer_is_available():
+    """CI installs libgomp1; without it the kernels would silently run on one thread."""
+    assert parallel.PARALLEL
+
+
+def _positions_after(threads: int, algorithm: str) -> np.ndarray:
+    result: list[np.ndarray] = []
+
+    def run() -> None:  # a fresh thread: numba's thread count is per thread
+        assert parallel.set_threads(threads) == threads
+        config = load_config(
+            "paper_vasarhelyi",
+            {"swarm.algorithm": algorithm, "swarm.nb_agents": 300, "sim.end_time": 2.0},
+        )
+        simulation = Simulation(config)
+        simulation.step(150)
+        result.append(simulation.state.pos.copy())
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    worker.join()
+    return result[0]
+
+
+@pytest.mark.parametrize("algorithm", ["vasarhelyi", "olfati_saber"])
+def test_two_threads_give_bit_identical_trajectories(algorithm):
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one core")
+    one = _positions_after(1, algorithm)
+    two = _positions_after(2, algorithm)
+    assert np.array_equal(one, two)
+
+
+def test_set_threads_refuses_zero():
+    with pytest.raises(ValueError, match="threads"):
+        parallel.set_threads(0)
