@@ -107,9 +107,9 @@ class NeighbourFinder:
         self._drift += self._step_drift
         if self._n == len(old_pos) and self._m < self._n - 1:
             if self._reach > 0 and self._n >= LOCAL_MIN_AGENTS:
-                before = self._lim.copy()
-                _lower_limits(old_pos, new_pos, self._lim, self._reach, self._step_drift)
-                np.subtract(before, self._lim, out=self._rate)
+                _lower_limits(
+                    old_pos, new_pos, self._lim, self._rate, self._reach, self._step_drift
+                )
             else:
                 self._lim -= self._step_drift
                 self._rate[:] = self._step_drift
@@ -205,7 +205,14 @@ class NeighbourFinder:
         self._cand[rows], self._far[rows] = nearest_others(pos, rows, m, guess)
         self._lim[rows] = self._far[rows]
         finite = self._far[np.isfinite(self._far)]
-        self._reach = float(np.percentile(finite, LOCAL_PERCENTILE)) if finite.size else 0.0
+        self._reach = _order_statistic(finite, LOCAL_PERCENTILE / 100.0) if finite.size else 0.0
+
+
+def _order_statistic(values: npt.NDArray[np.float64], fraction: float) -> float:
+    """The element of rank ``fraction`` (0 to 1) of ``values`` (non-empty): a cheap percentile
+    without interpolation (partition, not sort)."""
+    rank = int(fraction * (values.size - 1))
+    return float(np.partition(values, rank)[rank])
 
 
 def _typical_spacing(pos: npt.NDArray[np.float64]) -> float:
@@ -251,7 +258,7 @@ def nearest_others(
     """
     guesses = np.broadcast_to(np.asarray(guess, dtype=np.float64), rows.shape)
     guesses = np.where(np.isfinite(guesses) & (guesses > 0), guesses, 1.0)
-    cell = GRID_CELL * float(np.median(guesses))
+    cell = GRID_CELL * _order_statistic(guesses, 0.5)
     lo, cell, dims = _grid_shape(pos, cell, GRID_MAX_CELLS_PER_AGENT * pos.shape[0])
     return _grid_nearest(pos, rows, m, lo, cell, dims, np.ascontiguousarray(guesses))
 
@@ -392,20 +399,23 @@ def _kth_smallest(values: npt.NDArray[np.float64], kth: int) -> float:
     return values[kth]
 
 
+@numba.njit(cache=True)
 def _lower_limits(
     old: npt.NDArray[np.float64],
     new: npt.NDArray[np.float64],
     lim: npt.NDArray[np.float64],
+    rate: npt.NDArray[np.float64],
     reach: float,
     step_drift: float,
 ) -> None:
-    """Lower ``lim`` (N,) in place for one step from ``old`` to ``new`` (see NeighbourFinder).
+    """Lower ``lim`` (N,) in place for one step from ``old`` to ``new`` (see NeighbourFinder),
+    and store each decrease in ``rate`` (N,).
 
     ``reach`` sets the cell size G (at least ``reach``; larger when the cells would be too
     many); ``step_drift`` bounds any pair's change (2 max |d_i - mean(d)|).
     """
     lo, cell, dims = _grid_shape(old, reach, old.shape[0])
-    _lower_limits_kernel(old, new, lim, lo, cell, dims, step_drift)
+    _lower_limits_kernel(old, new, lim, rate, lo, cell, dims, step_drift)
 
 
 @numba.njit(cache=True)
@@ -438,6 +448,7 @@ def _lower_limits_kernel(
     old: npt.NDArray[np.float64],
     new: npt.NDArray[np.float64],
     lim: npt.NDArray[np.float64],
+    rate: npt.NDArray[np.float64],
     lo: npt.NDArray[np.float64],
     cell: float,
     dims: npt.NDArray[np.int64],
@@ -496,7 +507,9 @@ def _lower_limits_kernel(
         local = (own[i] + block[key[i]]) * (1.0 + 1e-9) + 1e-12
         # pairs closer than G at the start (shrunk by 1e-9: their cells surely touch)
         near = min(lim[i] - local, cell * (1.0 - 1e-9) - step_drift)
-        lim[i] = max(lim[i] - step_drift, near)
+        lowered = max(lim[i] - step_drift, near)
+        rate[i] = lim[i] - lowered
+        lim[i] = lowered
 
 
 @numba.njit(cache=True)
