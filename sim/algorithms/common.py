@@ -13,6 +13,10 @@ if TYPE_CHECKING:
     from sim.config import SwarmParams
 
 
+NAVIGATION_MODES = ("migration", "goal", "self_propulsion")
+"""``swarm.mode`` values, by their code in the kernels (0, 1, 2)."""
+
+
 def navigation_velocity(
     pos: npt.NDArray[np.float64], vel: npt.NDArray[np.float64], swarm: SwarmParams
 ) -> npt.NDArray[np.float64]:
@@ -21,21 +25,86 @@ def navigation_velocity(
     migration: v_ref u_ref; goal: v_ref (x_goal - p)/|x_goal - p| (0 at the goal);
     self_propulsion: v_ref v/|v| (0 at rest).
     """
-    if swarm.mode == "migration":
-        return np.broadcast_to(swarm.v_ref * np.asarray(swarm.u_ref), pos.shape).copy()
-    direction = (np.asarray(swarm.x_goal) - pos) if swarm.mode == "goal" else vel
-    norm = np.linalg.norm(direction, axis=1, keepdims=True)
-    safe = np.where(norm > 0, norm, 1.0)
-    return np.where(norm > 0, swarm.v_ref * direction / safe, 0.0)
+    out = np.zeros(pos.shape)
+    mode, u_ref, x_goal = navigation_args(swarm)
+    _add_navigation(out, np.asarray(pos, np.float64), np.asarray(vel, np.float64), mode,
+                    float(swarm.v_ref), u_ref, x_goal)  # fmt: skip
+    return out
+
+
+def navigation_args(
+    swarm: SwarmParams,
+) -> tuple[int, npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(mode code, u_ref, x_goal) of ``add_navigation_row`` (x_goal zeros if unset)."""
+    x_goal = np.zeros(3) if swarm.x_goal is None else np.asarray(swarm.x_goal, dtype=np.float64)
+    return NAVIGATION_MODES.index(swarm.mode), np.asarray(swarm.u_ref, dtype=np.float64), x_goal
+
+
+@numba.njit(cache=True)
+def _add_navigation(
+    out: npt.NDArray[np.float64],
+    pos: npt.NDArray[np.float64],
+    vel: npt.NDArray[np.float64],
+    mode: int,
+    v_ref: float,
+    u_ref: npt.NDArray[np.float64],
+    x_goal: npt.NDArray[np.float64],
+) -> None:
+    for i in range(out.shape[0]):
+        add_navigation_row(out, i, pos, vel, mode, v_ref, u_ref, x_goal)
+
+
+@numba.njit(cache=True, inline="always")
+def add_navigation_row(
+    out: npt.NDArray[np.float64],
+    i: int,
+    pos: npt.NDArray[np.float64],
+    vel: npt.NDArray[np.float64],
+    mode: int,
+    v_ref: float,
+    u_ref: npt.NDArray[np.float64],
+    x_goal: npt.NDArray[np.float64],
+) -> None:
+    """Add agent i's navigation term (see ``navigation_velocity``; ``mode`` a code of
+    ``NAVIGATION_MODES``) to out[i]."""
+    if mode == 0:
+        for q in range(3):
+            out[i, q] += v_ref * u_ref[q]
+        return
+    dx = x_goal[0] - pos[i, 0] if mode == 1 else vel[i, 0]
+    dy = x_goal[1] - pos[i, 1] if mode == 1 else vel[i, 1]
+    dz = x_goal[2] - pos[i, 2] if mode == 1 else vel[i, 2]
+    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if norm > 0:
+        out[i, 0] += v_ref * dx / norm
+        out[i, 1] += v_ref * dy / norm
+        out[i, 2] += v_ref * dz / norm
+
+
+NO_ARENA = np.zeros((3, 2))
+"""The arena argument of the command kernels when there is none (read only)."""
+
+NO_NOISE = np.zeros((0, 3))
+"""``noise`` when c_r = 0: an empty (0, 3) array, which the command kernels skip (read only)."""
+
+
+def noise(
+    shape: tuple[int, ...], c_r: float, rng: np.random.Generator
+) -> npt.NDArray[np.float64]:
+    """SwarmLab's optional velocity noise: c_r N(0, 1) per component, of ``shape`` (N, 3)
+    [m/s], added to the command before the caps; ``NO_NOISE`` if c_r = 0 (no draw)."""
+    if c_r <= 0:
+        return NO_NOISE
+    return c_r * rng.standard_normal(shape)
 
 
 def add_noise(
     cmd: npt.NDArray[np.float64], c_r: float, rng: np.random.Generator
 ) -> npt.NDArray[np.float64]:
-    """cmd + c_r N(0, 1) per component (SwarmLab's optional ``c_r`` noise); cmd if c_r = 0."""
+    """cmd + ``noise`` (a new array); cmd itself if c_r = 0."""
     if c_r <= 0:
         return cmd
-    return cmd + c_r * rng.standard_normal(cmd.shape)
+    return cmd + noise(cmd.shape, c_r, rng)
 
 
 def saturate(
@@ -72,15 +141,28 @@ def _saturate_inplace(
     dt: float,
 ) -> None:
     for i in range(cmd.shape[0]):
-        speed = math.sqrt(cmd[i, 0] ** 2 + cmd[i, 1] ** 2 + cmd[i, 2] ** 2)
-        if speed > max_v:
-            for q in range(3):
-                cmd[i, q] *= max_v / speed
-        ax = (cmd[i, 0] - vel[i, 0]) / dt
-        ay = (cmd[i, 1] - vel[i, 1]) / dt
-        az = (cmd[i, 2] - vel[i, 2]) / dt
-        norm = math.sqrt(ax * ax + ay * ay + az * az)
-        if norm > max_a:
-            cmd[i, 0] = vel[i, 0] + dt * max_a * ax / norm
-            cmd[i, 1] = vel[i, 1] + dt * max_a * ay / norm
-            cmd[i, 2] = vel[i, 2] + dt * max_a * az / norm
+        saturate_row(cmd, vel, i, max_v, max_a, dt)
+
+
+@numba.njit(cache=True, inline="always")
+def saturate_row(
+    cmd: npt.NDArray[np.float64],
+    vel: npt.NDArray[np.float64],
+    i: int,
+    max_v: float,
+    max_a: float,
+    dt: float,
+) -> None:
+    """``saturate`` of row i of cmd (N, 3), in place (``inf`` disables a cap)."""
+    speed = math.sqrt(cmd[i, 0] ** 2 + cmd[i, 1] ** 2 + cmd[i, 2] ** 2)
+    if speed > max_v:
+        for q in range(3):
+            cmd[i, q] *= max_v / speed
+    ax = (cmd[i, 0] - vel[i, 0]) / dt
+    ay = (cmd[i, 1] - vel[i, 1]) / dt
+    az = (cmd[i, 2] - vel[i, 2]) / dt
+    norm = math.sqrt(ax * ax + ay * ay + az * az)
+    if norm > max_a:
+        cmd[i, 0] = vel[i, 0] + dt * max_a * ax / norm
+        cmd[i, 1] = vel[i, 1] + dt * max_a * ay / norm
+        cmd[i, 2] = vel[i, 2] + dt * max_a * az / norm

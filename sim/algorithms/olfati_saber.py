@@ -23,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from sim._params import FrozenModel, param
-from sim.algorithms.common import add_noise, saturate
+from sim.algorithms.common import NO_ARENA, noise, saturate_row
 from sim.algorithms.registry import AlgorithmInput, register_algorithm
 from sim.parallel import PARALLEL
 
@@ -286,18 +286,76 @@ def acceleration(
     return out
 
 
-def _geometry_up(inp: AlgorithmInput) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """Spheres (S, 4) and arena (3, 2) in (north, east, up).
+@numba.njit(cache=True, parallel=PARALLEL)
+def velocity_command(
+    pos: npt.NDArray[np.float64],
+    vel: npt.NDArray[np.float64],
+    nbr_idx: npt.NDArray[np.int64],
+    nbr_count: npt.NDArray[np.int64],
+    cylinders: npt.NDArray[np.float64],
+    spheres: npt.NDArray[np.float64],
+    arena: npt.NDArray[np.float64],
+    use_arena: bool,
+    arena_swarmlab_ramp: bool,
+    z_up_geometry: bool,
+    u_ref: npt.NDArray[np.float64],
+    velocity_matching: int,
+    migration: bool,
+    v_ref: float,
+    a: float,
+    b: float,
+    d_ref: float,
+    r: float,
+    delta: float,
+    k: float,
+    c_vm: float,
+    r0: float,
+    lam: float,
+    c_pm_obs: float,
+    c_vm_obs: float,
+    dt: float,
+    noise: npt.NDArray[np.float64],
+    max_v: float,
+    max_a: float,
+) -> npt.NDArray[np.float64]:
+    """(N, 3) velocity commands, NED [m/s]: v + dt a in (north, east, up), back to NED, plus
+    ``noise`` ((N, 3), or (0, 3) for none), then the caps (``inf``: none).
 
-    SwarmLab reads the NED sphere centres and arena z-bounds as if they were 'up' (quirk Q9);
-    by default they are converted, so both algorithms see the same obstacles.
+    Inputs are NED; ``u_ref`` too. Spheres (S, 4) and arena (3, 2) are NED, turned to 'up'
+    unless ``z_up_geometry`` (SwarmLab reads them as 'up' already, quirk Q9).
+    ``a`` = ``acceleration`` plus, with ``migration``, c_vm (v_ref u_ref - v).
     """
-    spheres = inp.world.spheres.copy()
-    arena = np.zeros((3, 2)) if inp.world.arena is None else inp.world.arena.copy()
-    if not inp.quirks.olfati_z_up_geometry:
-        spheres[:, 2] *= -1.0
-        arena[2] = -arena[2, ::-1]
-    return spheres, arena
+    n = pos.shape[0]
+    pos_up = np.empty((n, 3))
+    vel_up = np.empty((n, 3))
+    for i in numba.prange(n):
+        for q in range(3):
+            pos_up[i, q] = pos[i, q] * UP[q]
+            vel_up[i, q] = vel[i, q] * UP[q]
+    u_up = u_ref * UP
+    spheres_up = spheres.copy()
+    arena_up = arena.copy()
+    if not z_up_geometry:
+        spheres_up[:, 2] *= -1.0
+        arena_up[2, 0] = -arena[2, 1]
+        arena_up[2, 1] = -arena[2, 0]
+    acc = acceleration(
+        pos_up, vel_up, nbr_idx, nbr_count, cylinders, spheres_up, arena_up, use_arena,
+        arena_swarmlab_ramp, u_up, velocity_matching, a, b, d_ref, r, delta, k, c_vm, r0, lam,
+        c_pm_obs, c_vm_obs,
+    )  # fmt: skip
+    cmd = np.empty((n, 3))
+    noisy = noise.shape[0] > 0
+    for i in numba.prange(n):
+        for q in range(3):
+            acc_q = acc[i, q]
+            if migration:
+                acc_q += c_vm * (v_ref * u_up[q] - vel_up[i, q])
+            cmd[i, q] = (vel_up[i, q] + dt * acc_q) * UP[q]
+            if noisy:
+                cmd[i, q] += noise[i, q]
+        saturate_row(cmd, vel, i, max_v, max_a, dt)
+    return cmd
 
 
 @register_algorithm(
@@ -314,24 +372,25 @@ def olfati_saber(inp: AlgorithmInput) -> npt.NDArray[np.float64]:
     """
     p: OlfatiSaberParams = inp.params
     swarm = inp.swarm
-    pos = inp.pos * UP
-    vel = inp.vel * UP
-    u_ref = np.asarray(swarm.u_ref) * UP
+    world = inp.world
     migration = swarm.mode == "migration"
     matching = 0 if migration else (2 if inp.quirks.olfati_velocity_matching == "swarmlab" else 1)
-    spheres, arena = _geometry_up(inp)
-    acc = acceleration(
-        pos,
-        vel,
+    capped = inp.quirks.olfati_saturation
+    return velocity_command(
+        inp.pos,
+        inp.vel,
         inp.neighbours.idx,
         inp.neighbours.count,
-        inp.world.cylinders,
-        spheres,
-        arena,
-        inp.world.arena is not None,
+        world.cylinders,
+        world.spheres,
+        NO_ARENA if world.arena is None else world.arena,
+        world.arena is not None,
         inp.quirks.olfati_arena_ramp == "swarmlab",
-        u_ref,
+        inp.quirks.olfati_z_up_geometry,
+        np.asarray(swarm.u_ref, dtype=np.float64),
         matching,
+        migration,
+        swarm.v_ref,
         p.a,
         p.b,
         swarm.d_ref,
@@ -343,11 +402,8 @@ def olfati_saber(inp: AlgorithmInput) -> npt.NDArray[np.float64]:
         p.lambda_,
         p.c_pm_obs,
         p.c_vm if p.c_vm_obs is None else p.c_vm_obs,
+        inp.dt,
+        noise(inp.vel.shape, swarm.c_r, inp.rng),
+        math.inf if not capped or swarm.max_v is None else swarm.max_v,
+        math.inf if not capped or swarm.max_a is None else swarm.max_a,
     )
-    if migration:
-        acc += p.c_vm * (swarm.v_ref * u_ref - vel)
-    cmd = (vel + inp.dt * acc) * UP
-    cmd = add_noise(cmd, swarm.c_r, inp.rng)
-    if inp.quirks.olfati_saturation:
-        cmd = saturate(cmd, inp.vel, swarm.max_v, swarm.max_a, inp.dt)
-    return cmd

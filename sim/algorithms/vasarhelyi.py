@@ -24,7 +24,13 @@ import numpy as np
 import numpy.typing as npt
 
 from sim._params import FrozenModel, param
-from sim.algorithms.common import add_noise, navigation_velocity, saturate
+from sim.algorithms.common import (
+    NO_ARENA,
+    add_navigation_row,
+    navigation_args,
+    noise,
+    saturate_row,
+)
 from sim.algorithms.registry import AlgorithmInput, register_algorithm
 from sim.parallel import PARALLEL, chunk_range, n_chunks
 
@@ -189,6 +195,55 @@ def interaction_velocity(
     return out
 
 
+@numba.njit(cache=True, parallel=PARALLEL)
+def velocity_command(
+    pos: npt.NDArray[np.float64],
+    vel: npt.NDArray[np.float64],
+    nbr_idx: npt.NDArray[np.int64],
+    nbr_count: npt.NDArray[np.int64],
+    cylinders: npt.NDArray[np.float64],
+    spheres: npt.NDArray[np.float64],
+    arena: npt.NDArray[np.float64],
+    use_arena: bool,
+    r0_rep: float,
+    p_rep: float,
+    r0_fric: float,
+    c_fric: float,
+    v_fric: float,
+    p_fric: float,
+    a_fric: float,
+    r0_shill: float,
+    v_shill: float,
+    p_shill: float,
+    a_shill: float,
+    friction_sign: float,
+    mode: int,
+    v_ref: float,
+    u_ref: npt.NDArray[np.float64],
+    x_goal: npt.NDArray[np.float64],
+    noise: npt.NDArray[np.float64],
+    max_v: float,
+    max_a: float,
+    dt: float,
+) -> npt.NDArray[np.float64]:
+    """(N, 3) velocity commands, NED [m/s]: ``interaction_velocity`` + the navigation term
+    (``mode`` a code of ``NAVIGATION_MODES``) + ``noise`` ((N, 3), or (0, 3) for none), then
+    the caps (``inf``: none)."""
+    out = interaction_velocity(
+        pos, vel, nbr_idx, nbr_count, cylinders, spheres, arena, use_arena, r0_rep, p_rep,
+        r0_fric, c_fric, v_fric, p_fric, a_fric, r0_shill, v_shill, p_shill, a_shill,
+        friction_sign,
+    )  # fmt: skip
+    noisy = noise.shape[0] > 0
+    for i in numba.prange(pos.shape[0]):
+        add_navigation_row(out, i, pos, vel, mode, v_ref, u_ref, x_goal)
+        if noisy:
+            for q in range(3):
+                out[i, q] += noise[i, q]
+        saturate_row(out, vel, i, max_v, max_a, dt)
+    return out
+
+
 @register_algorithm(
     "vasarhelyi",
     params_model=VasarhelyiParams,
@@ -200,15 +255,15 @@ def vasarhelyi(inp: AlgorithmInput) -> npt.NDArray[np.float64]:
     p: VasarhelyiParams = inp.params
     swarm = inp.swarm
     world = inp.world
-    arena = world.arena if world.arena is not None else np.zeros((3, 2))
-    v_des = interaction_velocity(
+    mode, u_ref, x_goal = navigation_args(swarm)
+    return velocity_command(
         inp.pos,
         inp.vel,
         inp.neighbours.idx,
         inp.neighbours.count,
         world.cylinders,
         world.spheres,
-        arena,
+        NO_ARENA if world.arena is None else world.arena,
         world.arena is not None,
         swarm.d_ref if p.r0_rep is None else p.r0_rep,
         p.p_rep,
@@ -222,7 +277,12 @@ def vasarhelyi(inp: AlgorithmInput) -> npt.NDArray[np.float64]:
         p.p_shill,
         p.a_shill,
         1.0 if inp.quirks.friction == "anti_alignment" else -1.0,
+        mode,
+        swarm.v_ref,
+        u_ref,
+        x_goal,
+        noise(inp.vel.shape, swarm.c_r, inp.rng),
+        math.inf if swarm.max_v is None else swarm.max_v,
+        math.inf if swarm.max_a is None else swarm.max_a,
+        inp.dt,
     )
-    v_des += navigation_velocity(inp.pos, inp.vel, swarm)
-    v_des = add_noise(v_des, swarm.c_r, inp.rng)
-    return saturate(v_des, inp.vel, swarm.max_v, swarm.max_a, inp.dt)
