@@ -18,6 +18,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -208,18 +209,17 @@ class Simulation:
             self._sample()
 
     def _check_finite(self, command: npt.NDArray[np.float64], state: SwarmState) -> None:
-        top = float(np.einsum("ij,ij->i", command, command).max())
-        if np.isfinite(top) and top <= RUNAWAY_SPEED**2:
+        top = largest_square_norm(command)
+        if top <= RUNAWAY_SPEED**2:  # NaN compares False
             return
         speed = np.sqrt(np.einsum("ij,ij->i", command, command))
         bad = ~np.isfinite(speed) | (speed > RUNAWAY_SPEED)
-        if bad.any():
-            agent = int(np.argmax(bad))
-            value = "not finite" if not np.isfinite(speed[agent]) else f"{speed[agent]:.3g} m/s"
-            raise SimulationDiverged(
-                f"command of agent {agent} is {value} at t = {state.time:.2f} s "
-                f"({self.config.swarm.algorithm}); the simulation diverged"
-            )
+        agent = int(np.argmax(bad))
+        value = "not finite" if not np.isfinite(speed[agent]) else f"{speed[agent]:.3g} m/s"
+        raise SimulationDiverged(
+            f"command of agent {agent} is {value} at t = {state.time:.2f} s "
+            f"({self.config.swarm.algorithm}); the simulation diverged"
+        )
 
     def _count_collisions(self, pos: npt.NDArray[np.float64], nbrs: Neighbours) -> None:
         """Per-step counters of spec §6.7: neighbour pairs closer than 2 r_coll, agents within
@@ -337,6 +337,18 @@ class Simulation:
         if progress is not None and status == "done":
             progress(1.0, self)
         return self.record(status=status, wall_seconds=wall)
+
+
+@numba.njit(cache=True)
+def largest_square_norm(vectors: npt.NDArray[np.float64]) -> float:
+    """max_i |v_i|² of (N, 3) vectors; NaN if any component is not finite (0 for N = 0)."""
+    top = 0.0
+    for i in range(vectors.shape[0]):
+        square = vectors[i, 0] ** 2 + vectors[i, 1] ** 2 + vectors[i, 2] ** 2
+        if not np.isfinite(square):
+            return np.nan
+        top = max(top, square)
+    return top
 
 
 def run_config(config: Config | Mapping[str, Any], **kwargs: Any) -> RunRecord:

@@ -1,5 +1,6 @@
 """The simulation loop: determinism, invariants, live changes, records."""
 
+import re
 import threading
 
 import numpy as np
@@ -167,6 +168,26 @@ def test_divergence_is_reported_not_propagated_as_nan():
     )
     with pytest.raises(SimulationDiverged, match="diverged"):
         Simulation(cfg).run()
+
+
+@pytest.mark.parametrize(
+    ("value", "shown"), [(np.nan, "not finite"), (np.inf, "not finite"), (2e4, "2e+04 m/s")]
+)
+def test_a_runaway_or_non_finite_command_names_the_agent(value, shown):
+    simulation = Simulation(load_config("open_sky", {"swarm.nb_agents": 5}))
+    command = np.zeros((5, 3))
+    simulation._check_finite(command, simulation.state)  # at rest: fine
+    command[3, 1] = value
+    with pytest.raises(SimulationDiverged, match=re.escape(f"agent 3 is {shown}")):
+        simulation._check_finite(command, simulation.state)
+
+
+def test_largest_square_norm():
+    from sim.simulation import largest_square_norm
+
+    assert largest_square_norm(np.array([[3.0, 4.0, 0.0], [1.0, 0.0, 0.0]])) == 25.0
+    assert largest_square_norm(np.zeros((0, 3))) == 0.0
+    assert np.isnan(largest_square_norm(np.array([[1e200, 0.0, 0.0]])))  # square overflows
 
 
 def test_trajectory_memory_limit_is_explicit():
