@@ -103,8 +103,16 @@ def bump_slope(s: float, delta: float, k: float) -> float:
 def pair_gain(
     z: float, a: float, b: float, d_ref: float, r: float, delta: float, k: float
 ) -> float:
-    """phi(z) = rho'(z/r) psi(z)/r + rho(z/r) psi'(z) = d/dz[rho psi] [m/s²] (§7.1)."""
+    """phi(z) = rho'(z/r) psi(z)/r + rho(z/r) psi'(z) = d/dz[rho psi] [m/s²] (§7.1).
+
+    Where the bump is flat (z/r <= delta: rho = 1, rho' = 0; z/r >= 1: both 0) the product
+    with psi, which is finite, is skipped: same value, a third of the cost.
+    """
     s = z / r
+    if s <= delta:
+        return psi_prime(z, a, b, d_ref)
+    if s >= 1.0:
+        return 0.0
     return bump_slope(s, delta, k) * psi(z, a, b, d_ref) / r + bump(s, delta, k) * psi_prime(
         z, a, b, d_ref
     )

@@ -151,6 +151,8 @@ def interaction_velocity(
                 uy = vyi - vel[j, 1]
                 uz = vzi - vel[j, 2]
                 v_ij = math.sqrt(ux * ux + uy * uy + uz * uz)
+                if v_ij <= v_fric:  # limit >= v_fric: no friction (skips the braking curve)
+                    continue
                 limit = max(braking_curve(d - r0_fric, a_fric, p_fric), v_fric)
                 if v_ij > limit:
                     g = friction_sign * c_fric * (v_ij - limit) / v_ij
