@@ -10,13 +10,20 @@ the calling thread only (numba's setting is per thread). They need a thread-safe
 threading layer, OpenMP (Debian's ``libgomp1``) or TBB; without one ``PARALLEL`` is False and
 the kernels run serially, rather than on numba's workqueue layer, which aborts when two
 threads launch kernels at once (a live session and a REST run in one server).
+
+BLAS: OpenBLAS's threads keep spinning for a while after each call and then fight the
+kernels' threads for the cores (at 128 agents, a dense λ2 each simulated second made every
+step four times slower on 2 cores). The metrics therefore call BLAS inside
+:func:`one_blas_thread`.
 """
 
 from __future__ import annotations
 
 import importlib
+from contextlib import AbstractContextManager
 
 import numba
+from threadpoolctl import ThreadpoolController
 
 CHUNKS = 16
 """Most chunks of one parallel loop (more than threads, so that uneven rows balance out)."""
@@ -54,6 +61,17 @@ def set_threads(n: int) -> int:
 def threads() -> int:
     """The threads this thread's kernels use."""
     return numba.get_num_threads() if PARALLEL else 1
+
+
+_blas: ThreadpoolController | None = None
+
+
+def one_blas_thread() -> AbstractContextManager[object]:
+    """A context in which BLAS (numpy's and scipy's OpenBLAS) runs on the calling thread only."""
+    global _blas
+    if _blas is None:  # inspects the loaded libraries once (scipy's BLAS is loaded by then)
+        _blas = ThreadpoolController()
+    return _blas.limit(limits=1, user_api="blas")
 
 
 @numba.njit(cache=True)

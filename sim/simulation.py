@@ -31,6 +31,7 @@ from sim.maps import world_of
 from sim.metrics import METRIC_NAMES, Lambda2Cache, sample_metrics
 from sim.neighbors import Neighbours, close_pairs
 from sim.neighbour_finder import NeighbourFinder
+from sim.parallel import one_blas_thread
 from sim.record import RunRecord
 from sim.state import SwarmState
 from sim.world import World, surface_distances
@@ -244,18 +245,19 @@ class Simulation:
         state = self.state
         accel = (state.vel - self._prev_vel) / cfg.sim.dt
         self._finder.set_rule(cfg.swarm.r, cfg.swarm.max_neig)
-        values = sample_metrics(
-            state.pos,
-            state.vel,
-            accel,
-            self.world,
-            r=cfg.swarm.r,
-            max_neig=cfg.swarm.max_neig,
-            r_coll=cfg.swarm.r_coll,
-            neighbourhood=cfg.quirks.metric_neighbourhood,
-            lambda2_state=self._lambda2,
-            neighbours=self._finder(state.pos),  # the next step's sets (the finder keeps them)
-        )
+        with one_blas_thread():  # see sim.parallel: spinning BLAS threads slow the kernels
+            values = sample_metrics(
+                state.pos,
+                state.vel,
+                accel,
+                self.world,
+                r=cfg.swarm.r,
+                max_neig=cfg.swarm.max_neig,
+                r_coll=cfg.swarm.r_coll,
+                neighbourhood=cfg.quirks.metric_neighbourhood,
+                lambda2_state=self._lambda2,
+                neighbours=self._finder(state.pos),  # the next step's sets (the finder keeps them)
+            )
         self._last_metrics = values
         k = self._n_samples
         if k >= len(self._rec_time):

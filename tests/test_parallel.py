@@ -57,3 +57,13 @@ def test_two_threads_give_bit_identical_trajectories(algorithm):
 def test_set_threads_refuses_zero():
     with pytest.raises(ValueError, match="threads"):
         parallel.set_threads(0)
+
+
+def test_blas_runs_on_one_thread_inside_the_metrics_context():
+    from threadpoolctl import threadpool_info
+
+    import sim.metrics  # noqa: F401  (loads scipy's BLAS too)
+
+    with parallel.one_blas_thread():
+        blas = [lib for lib in threadpool_info() if lib["user_api"] == "blas"]
+        assert blas and all(lib["num_threads"] == 1 for lib in blas)
