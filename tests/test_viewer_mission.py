@@ -98,7 +98,7 @@ def test_a_refused_control_value_names_the_field_and_keeps_the_old_value(viewer)
 
 def test_a_new_request_cancels_the_running_one_and_progress_shows(viewer):
     form = viewer.gui.drone.form
-    form.preset_box.value = "mission_manager"  # 200 s: about half a minute of computing
+    form.preset_box.value = "mission_manager"  # 200 s: about 10 s of computing
     viewer.fly_mission(form.config, "long")
     assert wait_for(
         lambda: viewer.gui.drone.progress.value > 0 and viewer.gui.drone.progress.visible
