@@ -63,7 +63,6 @@ the nearest-neighbour distances follow its run-time plotter (§17.2: all agents)
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from typing import Literal
 
@@ -72,9 +71,10 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-from scipy.sparse.linalg import LinearOperator, eigsh, lobpcg, splu
+from scipy.sparse.linalg import LinearOperator, eigsh, splu
 from scipy.spatial import cKDTree
 
+from sim.lobpcg import laplacian_lobpcg
 from sim.neighbors import Neighbours, select_neighbours
 from sim.world import World, surface_distances
 
@@ -123,9 +123,10 @@ solver to about 1e-12 relative)."""
 LAMBDA2_NCV = 8
 """Lanczos basis size of the sparse solver."""
 
-LOBPCG_MIN = 3000
-"""From this many agents λ2 comes from preconditioned LOBPCG (about 0.1 s at N = 10 000, where
-the sparse LU costs 0.5 to 0.8 s), with the LU path as the fallback; below, the LU path."""
+LOBPCG_MIN = DENSE_LAMBDA2_MAX + 1
+"""From this many agents λ2 comes from preconditioned LOBPCG, with the LU path as the fallback.
+Measured on the bench's graphs (r = 150 m, max_neig = 10): at 256 agents 2.1 ms against the LU
+path's 2.7, at 1024 about 7 ms against 12, at 10 000 about 0.09 s against 1.1 s."""
 
 LOBPCG_BLOCK = 3
 """Block size of LOBPCG: λ2 and the next two, so that nearly equal λ2, λ3 converge together."""
@@ -138,6 +139,9 @@ LOBPCG_MAXITER = 200
 
 LOBPCG_ROUNDS = 3
 """Solves of LOBPCG (each from the last block, 10 times tighter) before the LU path."""
+
+LOBPCG_COARSE_MAX = 3000
+"""Largest coarse space of the LOBPCG preconditioner (factorised dense; beyond: the LU path)."""
 
 LOBPCG_ACCURACY = 1e-7
 """Accepted a-posteriori estimate of the relative error of λ2 from LOBPCG (else the LU path).
@@ -392,12 +396,11 @@ def algebraic_connectivity(
     converged vector, which keeps its relative accuracy when λ2 ≪ ε would not. The start vector
     is the previous Fiedler vector from ``cache`` (updated in place) or a fixed pseudo-random
     vector, so results are reproducible. On random geometric graphs (r = 150 m, max_neig = 10)
-    the sparse path agrees with the dense solver to 2e-13 relative at N = 1000 and takes about
-    10 ms at N = 1024 and 0.5 to 0.8 s at N = 10 000 (2 cores), most of it in the LU
-    factorisation; the warm start saves a few of the 13 to 21 solves. From ``LOBPCG_MIN``
-    nodes, preconditioned LOBPCG comes first (about 0.1 s at N = 10 000, agreeing with the LU
-    path to about 1e-12 relative; see ``_lobpcg_lambda2``), the LU path only when LOBPCG
-    cannot vouch for its value.
+    the LU path agrees with the dense solver to 2e-13 relative at N = 1000 and takes about
+    12 ms at N = 1024 and 0.5 to 1.1 s at N = 10 000, most of it in the LU factorisation.
+    From ``LOBPCG_MIN`` nodes, preconditioned LOBPCG comes first (about 7 ms at N = 1024 and
+    0.09 s at N = 10 000, agreeing with the LU path to about 1e-12 relative; see
+    ``_lobpcg_lambda2``), the LU path only when LOBPCG cannot vouch for its value.
 
     Args:
         adj: (N, N) symmetric 0/1 adjacency without self-loops (as ``metric_graph`` returns).
@@ -461,10 +464,11 @@ def _lobpcg_lambda2(
     an upper bound of λ2 that converges to it. The preconditioner only changes the speed, not
     the limit: two-level additive, M = D⁻¹/2 + P (Pᵀ (L + σI) P)⁻¹ Pᵀ, with P the indicator of
     aggregates (each node with its unaggregated nodes up to two hops away, in index order) and
-    σ = 1e-3 × mean degree (the small coarse matrix is factorised by sparse LU); the coarse
-    space holds the smooth vectors, among them the Fiedler vector. The start block is the
-    previous block from ``cache`` (else its Fiedler vector and fixed pseudo-random vectors),
-    so results are reproducible.
+    σ = 1e-3 × mean degree (the small coarse matrix is factorised by dense Cholesky, up to
+    ``LOBPCG_COARSE_MAX`` aggregates); the coarse space holds the smooth vectors, among them
+    the Fiedler vector. The iteration is compiled (:func:`sim.lobpcg.laplacian_lobpcg`). The
+    start block is the previous block from ``cache`` (else its Fiedler vector and fixed
+    pseudo-random vectors), so results are reproducible.
 
     Accepted when the residual r = Lx - ρx of the unit vector x meets ``LOBPCG_TOL`` and the
     estimate ‖r‖²/gap of ρ - λ2 is below ``LOBPCG_ACCURACY`` relative, with gap = the next
@@ -479,39 +483,30 @@ def _lobpcg_lambda2(
     lap = (sp.diags_array(degree) - graph).tocsr()
     agg = _aggregates(graph.indptr, graph.indices.astype(np.int64), n)
     n_coarse = int(agg.max()) + 1
-    if n_coarse < LOBPCG_BLOCK + 2 or n_coarse > n // 4:
+    if n_coarse < LOBPCG_BLOCK + 2 or n_coarse > min(n // 4, LOBPCG_COARSE_MAX):
         return None
     prolong = sp.csr_array((np.ones(n), (np.arange(n), agg)), shape=(n, n_coarse))
     sigma = 1e-3 * float(degree.mean())
-    coarse = (prolong.T @ (lap @ prolong)).tocsc()
-    coarse = coarse + sp.diags_array(sigma * np.bincount(agg, minlength=n_coarse)).tocsc()
-    coarse_lu = splu(coarse.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
-    restrict = prolong.T.tocsr()
+    coarse = (prolong.T @ (lap @ prolong)).toarray()
+    coarse[np.diag_indices(n_coarse)] += sigma * np.bincount(agg, minlength=n_coarse)
+    try:
+        factor = np.linalg.cholesky(coarse)
+    except np.linalg.LinAlgError:
+        return None
     half_inv_degree = 0.5 / degree
-
-    def precondition(x: FloatArray) -> FloatArray:
-        x = x.reshape(n, -1)
-        return half_inv_degree[:, None] * x + coarse_lu.solve(restrict @ x)[agg]
-
-    operator = LinearOperator((n, n), matvec=precondition, matmat=precondition, dtype=np.float64)
     start = np.random.default_rng(0).standard_normal((n, LOBPCG_BLOCK))
     if cache is not None and cache.block is not None and cache.block.shape == start.shape:
         start = cache.block.copy()
     elif cache is not None and cache.fiedler is not None and cache.fiedler.shape == (n,):
         start[:, 0] = cache.fiedler
     tol = LOBPCG_TOL * float(degree.max())
+    csr = (lap.indptr.astype(np.int32), lap.indices.astype(np.int32), lap.data)
     for _ in range(LOBPCG_ROUNDS):  # later rounds: tighter, from the last block
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # non-convergence is checked below
-            ritz, vecs = lobpcg(
-                lap,
-                start,
-                M=operator,
-                Y=np.ones((n, 1)),
-                largest=False,
-                tol=tol,
-                maxiter=LOBPCG_MAXITER,
-            )
+        ritz, vecs, status = laplacian_lobpcg(
+            *csr, start, half_inv_degree, agg, factor, tol, LOBPCG_MAXITER
+        )
+        if status == -2:
+            return None
         order = np.argsort(ritz)
         start = vecs[:, order]
         vec = vecs[:, order[0]] - vecs[:, order[0]].mean()
