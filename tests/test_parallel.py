@@ -26,14 +26,19 @@ def test_a_thread_safe_layer_is_available():
     assert parallel.PARALLEL
 
 
-def _positions_after(threads: int, algorithm: str) -> np.ndarray:
+def _positions_after(threads: int, algorithm: str, dynamics: str) -> np.ndarray:
     result: list[np.ndarray] = []
 
     def run() -> None:  # a fresh thread: numba's thread count is per thread
         assert parallel.set_threads(threads) == threads
         config = load_config(
             "paper_vasarhelyi",
-            {"swarm.algorithm": algorithm, "swarm.nb_agents": 300, "sim.end_time": 2.0},
+            {
+                "swarm.algorithm": algorithm,
+                "swarm.dynamics": dynamics,
+                "swarm.nb_agents": 300,
+                "sim.end_time": 2.0,
+            },
         )
         simulation = Simulation(config)
         simulation.step(150)
@@ -45,12 +50,15 @@ def _positions_after(threads: int, algorithm: str) -> np.ndarray:
     return result[0]
 
 
-@pytest.mark.parametrize("algorithm", ["vasarhelyi", "olfati_saber"])
-def test_two_threads_give_bit_identical_trajectories(algorithm):
+@pytest.mark.parametrize(
+    ("algorithm", "dynamics"),
+    [("vasarhelyi", "point_mass"), ("olfati_saber", "point_mass"), ("vasarhelyi", "quadcopter")],
+)
+def test_two_threads_give_bit_identical_trajectories(algorithm, dynamics):
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("one core")
-    one = _positions_after(1, algorithm)
-    two = _positions_after(2, algorithm)
+    one = _positions_after(1, algorithm, dynamics)
+    two = _positions_after(2, algorithm, dynamics)
     assert np.array_equal(one, two)
 
 

@@ -22,6 +22,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from sim.parallel import PARALLEL
 from sim.quadcopter.gains import QuadGains, compute_gains
 from sim.quadcopter.params import QuadcopterParams
 
@@ -215,7 +216,7 @@ def _pid(mem, i, j, y_c, y, dy, has_dy, kp, ki, kd, limit, ts, tau):
     return u
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", parallel=PARALLEL)
 def _kernel(
     pos,
     vel_body,
@@ -244,7 +245,7 @@ def _kernel(
     g1, g2, g3, g4 = c[_G1], c[_G2], c[_G3], c[_G4]
     g5, g6, g7, g8 = c[_G5], c[_G6], c[_G7], c[_G8]
     jy = c[_JY]
-    for i in range(n):
+    for i in numba.prange(n):  # drones are independent (sim.parallel)
         phi, theta, psi = att[i, 0], att[i, 1], att[i, 2]
         sf, cf = math.sin(phi), math.cos(phi)
         st, ct = math.sin(theta), math.cos(theta)
