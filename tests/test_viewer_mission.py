@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import zstandard
 
 from server.viewer import meshes
 from server.viewer.frames import ned_quaternion_to_viewer, ned_to_viewer
@@ -56,6 +57,24 @@ def test_a_quadcopter_mission_flies_replays_and_plots(viewer):
     ]
     assert not viewer.gui.drone.scrubber.disabled
     assert wait_for(lambda: viewer.gui.drone.scrubber.value == pytest.approx(1.5))
+
+
+def recorded_messages(recording: bytes) -> bytes:
+    """The messages of a ``.viser`` recording: an 8-byte length, then zstd."""
+    return zstandard.ZstdDecompressor().decompress(recording[8:], max_output_size=10**8)
+
+
+def test_a_shown_mission_exports_as_a_recording_and_a_page(viewer):
+    exports = viewer.gui.drone.exports
+    assert all(button.disabled for button in exports)  # nothing to export before a flight
+    mission = fly(viewer, "mission_controller", **{"sim.end_time": 2.0})
+    assert not any(button.disabled for button in exports)
+    messages = recorded_messages(viewer.export("viser"))
+    assert messages.count(b"/mission/drone") > len(mission.time) // 2  # the drone moves
+    assert b"/mission/trail" in messages
+    assert b"<html" in viewer.export("html")[:2000].lower()
+    viewer.close_replay()
+    assert all(button.disabled for button in exports)
 
 
 def test_a_fixed_wing_planner_draws_city_tree_and_path_then_back_to_the_swarm(viewer):

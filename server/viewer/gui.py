@@ -77,6 +77,7 @@ class DroneTab:
     status: viser.GuiMarkdownHandle
     scrubber: viser.GuiSliderHandle[float]
     plots: MissionPlots
+    exports: tuple[viser.GuiButtonHandle, ...]
 
 
 @dataclass
@@ -267,7 +268,7 @@ def _add_replay_tab(
         rate = gui.add_dropdown("Replay speed", REPLAY_RATES, initial_value="1x")
         live = gui.add_button("Back to live")
         export_viser = gui.add_button(
-            "Export .viser recording", hint="The replay, or the live run so far"
+            "Export .viser recording", hint="What is shown: a mission, a replay, the live run"
         )
         export_html = gui.add_button("Export standalone HTML")
     open_folder.on_click(lambda e: viewer.open_folder(folder.value, e.client))
@@ -303,15 +304,23 @@ def _add_drone_tab(
         playing = gui.add_checkbox("Mission playing", True)
         rate = gui.add_dropdown("Mission speed", REPLAY_RATES, initial_value="1x")
         live = gui.add_button("Back to the live swarm")
+        export_viser = gui.add_button(
+            "Export mission .viser", disabled=True, hint="The mission shown"
+        )
+        export_html = gui.add_button("Export mission HTML", disabled=True)
         folder = gui.add_folder("Drone state (spec §17.7)")
     plots = MissionPlots(gui, folder)
+    export_viser.on_click(lambda e: viewer.download(e.client, "viser"))
+    export_html.on_click(lambda e: viewer.download(e.client, "html"))
     fly.on_click(lambda e: viewer.fly_mission(form.config, form.name, e.client))
     cancel.on_click(lambda _: viewer.cancel_mission())
     scrubber.on_update(lambda _: viewer.seek(float(scrubber.value)))
     live.on_click(lambda _: viewer.close_replay())
     _mirror((replay_play, playing), lambda v: setattr(viewer, "replay_playing", v))
     _mirror((replay_rate, rate), lambda v: setattr(viewer, "replay_rate", float(v[:-1])))
-    return DroneTab(form, fly, cancel, progress, status, scrubber, plots)
+    return DroneTab(
+        form, fly, cancel, progress, status, scrubber, plots, (export_viser, export_html)
+    )
 
 
 def _mirror(handles: tuple[viser.GuiInputHandle[Any], ...], apply: Callable[[Any], None]) -> None:

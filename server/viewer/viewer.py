@@ -29,7 +29,7 @@ from server.viewer.gui import Gui, build_gui
 from server.viewer.mission import MissionReplay, MissionRunner
 from server.viewer.mission_scene import MissionScene
 from server.viewer.plots import MetricHistory
-from server.viewer.recording import export_replay
+from server.viewer.recording import export_mission, export_replay
 from server.viewer.scene import DEFAULT_FAR, SceneOptions, SwarmScene, point_cameras
 from server.viewer.source import (
     Frame,
@@ -218,6 +218,8 @@ class Viewer:
         drone.scrubber.min = float(mission.time[0])
         drone.scrubber.step = float(mission.config.sim.sample_period)
         drone.scrubber.disabled = False
+        for button in drone.exports:
+            button.disabled = False
         drone.status.content = "Showing " + mission.summary()
         drone.plots.build(mission.drone, mission.time, mission.record.states)
 
@@ -225,6 +227,8 @@ class Viewer:
         if self.mission is not None:
             self.mission = None
             self.gui.drone.scrubber.disabled = True
+            for button in self.gui.drone.exports:
+                button.disabled = True
             self.gui.drone.status.content = "Showing the live swarm."
 
     def seek(self, t: float) -> None:
@@ -232,13 +236,18 @@ class Viewer:
         self.replay_time = t
 
     def export(self, fmt: Literal["viser", "html"] = "viser") -> bytes:
-        """The replay (or the live run so far) as a ``.viser`` recording or an HTML page."""
+        """What is shown, the mission, the replay or else the live run so far, as a ``.viser``
+        recording or an HTML page."""
+        mission = self.mission
+        if mission is not None:
+            return export_mission(mission, self.options, fmt=fmt)
         replay = self.replay or Replay(self.session.record(), "live run")
         return export_replay(replay, self.options, fmt=fmt)
 
     def download(self, client: viser.ClientHandle | None, fmt: Literal["viser", "html"]) -> None:
         """Send the export to ``client``'s browser as a file download."""
-        name = (self.replay.name if self.replay else "live-run").replace(" ", "-")
+        shown = self.mission or self.replay
+        name = (shown.name if shown is not None else "live-run").replace(" ", "-")
         try:
             data = self.export(fmt)
         except ConfigError as err:
