@@ -3,6 +3,7 @@
 Results are checked on the engine's side, as a person's clicks would change it.
 """
 
+import re
 import shutil
 import time
 
@@ -128,3 +129,11 @@ def test_fly_mission_shows_the_drone_and_its_time_advances(page_and_viewer):
     canvas = page.locator("canvas").first
     pixels = iio.imread(canvas.screenshot(), extension=".png")[..., :3].reshape(-1, 3)
     assert pixels.std() > 10 and len(np.unique(pixels // 16, axis=0)) > 20
+    # the flown mission downloads as a page that plays offline (viser offers a link first)
+    page.get_by_role("button", name="Export mission HTML").click()
+    link = page.get_by_role("link", name=re.compile(r"\.html"))
+    with page.expect_download(timeout=TIMEOUT) as download:
+        link.click(timeout=TIMEOUT)
+    assert download.value.suggested_filename.endswith(".html")
+    with open(download.value.path(), "rb") as page_file:
+        assert b"<html" in page_file.read(2000).lower()
