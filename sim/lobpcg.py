@@ -57,38 +57,42 @@ def laplacian_lobpcg(
         return np.zeros(b), x, -2
     ax = _spmm(indptr, indices, data, x)
     values, rotation = _rayleigh_ritz(x, ax)
-    x = x @ rotation
-    ax = ax @ rotation
+    x = _mul(x, rotation)
+    ax = _mul(ax, rotation)
     p = np.zeros((n, b))
     ap = np.zeros((n, b))
     have_p = False
     active = np.ones(b, np.bool_)
+    residual = np.empty((n, b))
     for iteration in range(maxiter):
-        residual = ax - x * values
         for c in range(b):
-            active[c] = active[c] and np.sqrt(np.sum(residual[:, c] ** 2)) > tol
+            norm = 0.0
+            for i in range(n):
+                residual[i, c] = ax[i, c] - x[i, c] * values[c]
+                norm += residual[i, c] ** 2
+            active[c] = active[c] and np.sqrt(norm) > tol
         cols = np.flatnonzero(active)
         if cols.size == 0:
             return values, x, iteration
-        w = _precondition(residual[:, cols], half_inv_degree, agg, coarse_factor)
+        w = _precondition(_columns(residual, cols), half_inv_degree, agg, coarse_factor)
         _project_out_mean(w)
-        w -= x @ (x.T @ w)  # keep W orthogonal to X: a better conditioned Gram matrix
+        _add_into(w, _mul(x, _gram(x, w)), -1.0)  # W ⊥ X: a better conditioned Gram matrix
         if not _orthonormalise(w, np.empty((n, 0))):
             return values, x, -2
         aw = _spmm(indptr, indices, data, w)
-        pa = np.ascontiguousarray(p[:, cols])
-        apa = np.ascontiguousarray(ap[:, cols])
+        pa = _columns(p, cols)
+        apa = _columns(ap, cols)
         use_p = have_p and _orthonormalise(pa, apa)
         if use_p:
-            basis = np.hstack((x, w, pa))
-            a_basis = np.hstack((ax, aw, apa))
+            basis = _join(x, w, pa)
+            a_basis = _join(ax, aw, apa)
         else:
-            basis = np.hstack((x, w))
-            a_basis = np.hstack((ax, aw))
+            basis = _join(x, w, pa[:, :0])
+            a_basis = _join(ax, aw, apa[:, :0])
         found, ritz, coeffs = _generalised_ritz(basis, a_basis)
         if not found and use_p:  # dependent directions: this iteration without P
-            basis = np.hstack((x, w))
-            a_basis = np.hstack((ax, aw))
+            basis = _join(x, w, pa[:, :0])
+            a_basis = _join(ax, aw, apa[:, :0])
             found, ritz, coeffs = _generalised_ritz(basis, a_basis)
         if not found:
             return values, x, -2
@@ -97,12 +101,79 @@ def laplacian_lobpcg(
         c_rest = np.ascontiguousarray(coeffs[b:, :b])
         rest = np.ascontiguousarray(basis[:, b:])
         a_rest = np.ascontiguousarray(a_basis[:, b:])
-        p = rest @ c_rest
-        ap = a_rest @ c_rest
+        p = _mul(rest, c_rest)
+        ap = _mul(a_rest, c_rest)
         have_p = True
-        x = x @ c_x + p
-        ax = ax @ c_x + ap
+        x = _mul(x, c_x)
+        _add_into(x, p, 1.0)
+        ax = _mul(ax, c_x)
+        _add_into(ax, ap, 1.0)
     return values, x, -1
+
+
+@numba.njit(cache=True)
+def _mul(a: Array, c: Array) -> Array:
+    """The (n, p) block ``a`` times the small (p, q) matrix ``c`` (both contiguous)."""
+    return a @ c
+
+
+@numba.njit(cache=True)
+def _gram(a: Array, b: Array) -> Array:
+    """aᵀ b of two contiguous (n, p) and (n, q) blocks: (p, q)."""
+    return a.T @ b
+
+
+@numba.njit(cache=True)
+def _add_into(a: Array, b: Array, scale: float) -> None:
+    """a += scale b, in place (same shapes)."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            a[i, j] += scale * b[i, j]
+
+
+@numba.njit(cache=True)
+def _copy_into(a: Array, b: Array) -> None:
+    """a[:] = b, in place (same shapes)."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            a[i, j] = b[i, j]
+
+
+@numba.njit(cache=True)
+def _symmetrised(g: Array) -> Array:
+    """(g + gᵀ)/2 of a small square matrix."""
+    m = g.shape[0]
+    out = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            out[i, j] = 0.5 * (g[i, j] + g[j, i])
+    return out
+
+
+@numba.njit(cache=True)
+def _columns(a: Array, cols: npt.NDArray[np.int64]) -> Array:
+    """A contiguous copy of the columns ``cols`` of ``a``."""
+    out = np.empty((a.shape[0], cols.size))
+    for i in range(a.shape[0]):
+        for j in range(cols.size):
+            out[i, j] = a[i, cols[j]]
+    return out
+
+
+@numba.njit(cache=True)
+def _join(a: Array, b: Array, c: Array) -> Array:
+    """The blocks side by side, [a b c]."""
+    n = a.shape[0]
+    wa, wb, wc = a.shape[1], b.shape[1], c.shape[1]
+    out = np.empty((n, wa + wb + wc))
+    for i in range(n):
+        for j in range(wa):
+            out[i, j] = a[i, j]
+        for j in range(wb):
+            out[i, wa + j] = b[i, j]
+        for j in range(wc):
+            out[i, wa + wb + j] = c[i, j]
+    return out
 
 
 @numba.njit(cache=True)
@@ -126,7 +197,12 @@ def _project_out_mean(x: Array) -> None:
     """Make every column of ``x`` orthogonal to the ones vector, in place."""
     n = x.shape[0]
     for c in range(x.shape[1]):
-        x[:, c] -= np.sum(x[:, c]) / n
+        mean = 0.0
+        for i in range(n):
+            mean += x[i, c]
+        mean /= n
+        for i in range(n):
+            x[i, c] -= mean
 
 
 @numba.njit(cache=True)
@@ -200,34 +276,33 @@ def _inverse_lower(low: Array) -> Array:
 def _orthonormalise(x: Array, ax: Array) -> bool:
     """Cholesky QR of the block ``x`` in place (and the same change of basis applied to ``ax``
     when it has columns); False if its columns are numerically dependent."""
-    ok, low = _cholesky(x.T @ x)
+    ok, low = _cholesky(_gram(x, x))
     if not ok:
         return False
     inv_t = np.ascontiguousarray(_inverse_lower(low).T)
-    x[:, :] = x @ inv_t
+    _copy_into(x, _mul(x, inv_t))
     if ax.shape[1] == x.shape[1]:
-        ax[:, :] = ax @ inv_t
+        _copy_into(ax, _mul(ax, inv_t))
     return True
 
 
 @numba.njit(cache=True)
 def _rayleigh_ritz(x: Array, ax: Array) -> tuple[Array, Array]:
     """Ritz values (ascending) and rotation of the orthonormal block ``x``."""
-    g = x.T @ ax
-    values, vectors = np.linalg.eigh(0.5 * (g + g.T))
-    return values, vectors
+    values, vectors = np.linalg.eigh(_symmetrised(_gram(x, ax)))
+    return values, np.ascontiguousarray(vectors)
 
 
 @numba.njit(cache=True)
 def _generalised_ritz(basis: Array, a_basis: Array) -> tuple[bool, Array, Array]:
     """Ritz values (ascending) and coefficients over a basis that need not be orthonormal:
     G_A c = μ G_B c with G_A = Sᵀ A S, G_B = Sᵀ S; False if G_B is not safely positive."""
-    g_a = basis.T @ a_basis
-    g_a = 0.5 * (g_a + g_a.T)
-    ok, low = _cholesky(basis.T @ basis)
+    g_a = _symmetrised(_gram(basis, a_basis))
+    ok, low = _cholesky(_gram(basis, basis))
     if not ok:
         return False, np.zeros(0), np.zeros((0, 0))
     inv = _inverse_lower(low)
-    reduced = inv @ g_a @ inv.T
-    values, vectors = np.linalg.eigh(0.5 * (reduced + reduced.T))
-    return True, values, np.ascontiguousarray(inv.T) @ vectors
+    inv_t = np.ascontiguousarray(inv.T)
+    reduced = _mul(_mul(inv, g_a), inv_t)
+    values, vectors = np.linalg.eigh(_symmetrised(reduced))
+    return True, values, _mul(inv_t, np.ascontiguousarray(vectors))

@@ -274,8 +274,34 @@ def _grid_nearest(
     guess: npt.NDArray[np.float64],
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
     n = pos.shape[0]
+    start, order = _cell_list(pos, lo, cell, dims)
+    out_idx = np.empty((rows.shape[0], m), np.int64)
+    out_far = np.empty(rows.shape[0])
+    chunks = n_chunks(rows.shape[0])
+    for chunk in numba.prange(chunks):  # rows are independent; one scratch set per chunk
+        buf_d = np.empty(n)
+        buf_s = np.empty(n)
+        buf_j = np.empty(n, np.int64)
+        start_t, stop_t = chunk_range(rows.shape[0], chunks, chunk)
+        for t in range(start_t, stop_t):
+            out_far[t] = _nearest_row(
+                rows[t], pos, m, lo, cell, dims, guess[t], start, order, out_idx[t], buf_d,
+                buf_s, buf_j,
+            )  # fmt: skip
+    return out_idx, out_far
+
+
+@numba.njit(cache=True)
+def _cell_list(
+    pos: npt.NDArray[np.float64],
+    lo: npt.NDArray[np.float64],
+    cell: float,
+    dims: npt.NDArray[np.int64],
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """Agents sorted by cell (counting sort, stable in index order): ``order``, and ``start``,
+    where the agents of cell c are ``order[start[c]:start[c + 1]]``."""
+    n = pos.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
-    # cell list: agents sorted by cell (counting sort, stable in index order)
     key = np.empty(n, np.int64)
     for j in range(n):
         cx = min(int((pos[j, 0] - lo[0]) / cell), nx - 1)
@@ -292,20 +318,7 @@ def _grid_nearest(
     for j in range(n):
         order[fill[key[j]]] = j
         fill[key[j]] += 1
-    out_idx = np.empty((rows.shape[0], m), np.int64)
-    out_far = np.empty(rows.shape[0])
-    chunks = n_chunks(rows.shape[0])
-    for chunk in numba.prange(chunks):  # rows are independent; one scratch set per chunk
-        buf_d = np.empty(n)
-        buf_s = np.empty(n)
-        buf_j = np.empty(n, np.int64)
-        start_t, stop_t = chunk_range(rows.shape[0], chunks, chunk)
-        for t in range(start_t, stop_t):
-            out_far[t] = _nearest_row(
-                rows[t], pos, m, lo, cell, dims, guess[t], start, order, out_idx[t], buf_d,
-                buf_s, buf_j,
-            )  # fmt: skip
-    return out_idx, out_far
+    return start, order
 
 
 @numba.njit(cache=True, inline="always")
