@@ -125,8 +125,9 @@ LAMBDA2_NCV = 8
 
 LOBPCG_MIN = DENSE_LAMBDA2_MAX + 1
 """From this many agents λ2 comes from preconditioned LOBPCG, with the LU path as the fallback.
-Measured on the bench's graphs (r = 150 m, max_neig = 10): at 256 agents 2.1 ms against the LU
-path's 2.7, at 1024 about 7 ms against 12, at 10 000 about 0.09 s against 1.1 s."""
+Measured on the bench's graphs (r = 150 m, max_neig = 10), whole solves: at 256 agents 1.6 ms
+against the LU path's 2.0, at 1024 about 5.5 ms against 12 to 14, at 10 000 about 0.08 s
+against 1.15 s."""
 
 LOBPCG_BLOCK = 3
 """Block size of LOBPCG: λ2 and the next two, so that nearly equal λ2, λ3 converge together."""
@@ -398,8 +399,8 @@ def algebraic_connectivity(
     vector, so results are reproducible. On random geometric graphs (r = 150 m, max_neig = 10)
     the LU path agrees with the dense solver to 2e-13 relative at N = 1000 and takes about
     12 ms at N = 1024 and 0.5 to 1.1 s at N = 10 000, most of it in the LU factorisation.
-    From ``LOBPCG_MIN`` nodes, preconditioned LOBPCG comes first (about 7 ms at N = 1024 and
-    0.09 s at N = 10 000, agreeing with the LU path to about 1e-12 relative; see
+    From ``LOBPCG_MIN`` nodes, preconditioned LOBPCG comes first (about 5.5 ms at N = 1024 and
+    0.08 s at N = 10 000, agreeing with the LU path to about 1e-12 relative; see
     ``_lobpcg_lambda2``), the LU path only when LOBPCG cannot vouch for its value.
 
     Args:
