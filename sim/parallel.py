@@ -1,8 +1,9 @@
 """Threads of the compiled swarm kernels.
 
-The per-agent kernels (both laws, the neighbour finder's row update and its grid search) split
-the agents into at most ``CHUNKS`` contiguous chunks that numba's thread pool runs in parallel.
-Agents are independent in these loops (each writes only its own rows), so results are
+The per-agent kernels (both laws, the neighbour finder's row update and its grid search, the
+quadcopter swarm's step) share the agents out among numba's threads: ``prange`` over agents,
+or over at most ``CHUNKS`` contiguous chunks where a loop needs scratch arrays (one set per
+chunk). Agents are independent in these loops (each writes only its own rows), so results are
 bit-identical for any number of threads.
 
 Threads: ``NUMBA_NUM_THREADS`` (default: every core) or :func:`set_threads`, which applies to
