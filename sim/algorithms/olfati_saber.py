@@ -168,18 +168,21 @@ def _beta_agent(
 
 
 @numba.njit(cache=True, parallel=PARALLEL)
-def acceleration(
-    pos: npt.NDArray[np.float64],
-    vel: npt.NDArray[np.float64],
+def velocity_command(
+    pos_ned: npt.NDArray[np.float64],
+    vel_ned: npt.NDArray[np.float64],
     nbr_idx: npt.NDArray[np.int64],
     nbr_count: npt.NDArray[np.int64],
     cylinders: npt.NDArray[np.float64],
-    spheres: npt.NDArray[np.float64],
-    arena: npt.NDArray[np.float64],
+    spheres_ned: npt.NDArray[np.float64],
+    arena_ned: npt.NDArray[np.float64],
     use_arena: bool,
     arena_swarmlab_ramp: bool,
-    u_ref: npt.NDArray[np.float64],
+    z_up_geometry: bool,
+    u_ref_ned: npt.NDArray[np.float64],
     velocity_matching: int,
+    migration: bool,
+    v_ref: float,
     a: float,
     b: float,
     d_ref: float,
@@ -191,17 +194,39 @@ def acceleration(
     lam: float,
     c_pm_obs: float,
     c_vm_obs: float,
+    dt: float,
+    noise: npt.NDArray[np.float64],
+    max_v: float,
+    max_a: float,
 ) -> npt.NDArray[np.float64]:
-    """(N, 3) acceleration a_pm + a_vm(neighbours) + a_wall + a_obs [m/s²] (north, east, up).
+    """(N, 3) velocity commands, NED [m/s]: v + dt a in (north, east, up), back to NED, plus
+    ``noise`` ((N, 3), or (0, 3) for none), then the caps (``inf``: none).
 
-    Inputs are in (north, east, up). ``velocity_matching``: 0 none (migration supplies the
-    navigation term), 1 c_vm sum_j (v_j - v_i), 2 SwarmLab's linear-indexing variant (Q3):
-    c_vm times element j (column-major) of the 3 x N matrix V - v_i, added to all axes.
-    ``arena`` rows are (low, high) per axis in the same frame. Agents run in parallel
-    (sim.parallel).
+    a = a_pm + a_vm(neighbours) + a_wall + a_obs [m/s²], plus c_vm (v_ref u_ref - v) with
+    ``migration``. Inputs are NED; they are turned to (north, east, up), and so are the
+    spheres (S, 4) and the arena (3, 2, rows (low, high) per axis) unless ``z_up_geometry``
+    (SwarmLab reads them as 'up' already, quirk Q9). ``velocity_matching``: 0 none (migration
+    supplies the navigation term), 1 c_vm sum_j (v_j - v_i), 2 SwarmLab's linear-indexing
+    variant (Q3): c_vm times element j (column-major) of the 3 x N matrix V - v_i, added to
+    all axes. Agents run in parallel (sim.parallel).
     """
-    n = pos.shape[0]
-    out = np.zeros((n, 3))
+    n = pos_ned.shape[0]
+    pos = np.empty((n, 3))
+    vel = np.empty((n, 3))
+    for i in numba.prange(n):
+        for q in range(3):
+            pos[i, q] = pos_ned[i, q] * UP[q]
+            vel[i, q] = vel_ned[i, q] * UP[q]
+    u_ref = u_ref_ned * UP
+    spheres = spheres_ned.copy()
+    arena = arena_ned.copy()
+    if not z_up_geometry:
+        spheres[:, 2] *= -1.0
+        arena[2, 0] = -arena_ned[2, 1]
+        arena[2, 1] = -arena_ned[2, 0]
+    noisy = noise.shape[0] > 0
+    cmd = np.empty((n, 3))
+    out = np.zeros((n, 3))  # the acceleration, (north, east, up)
     for i in numba.prange(n):
         # local copies and accumulators (same operations in the same order as out[i] += ...)
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
@@ -291,78 +316,14 @@ def acceleration(
                 delta,
                 k,
             )
-    return out
-
-
-@numba.njit(cache=True, parallel=PARALLEL)
-def velocity_command(
-    pos: npt.NDArray[np.float64],
-    vel: npt.NDArray[np.float64],
-    nbr_idx: npt.NDArray[np.int64],
-    nbr_count: npt.NDArray[np.int64],
-    cylinders: npt.NDArray[np.float64],
-    spheres: npt.NDArray[np.float64],
-    arena: npt.NDArray[np.float64],
-    use_arena: bool,
-    arena_swarmlab_ramp: bool,
-    z_up_geometry: bool,
-    u_ref: npt.NDArray[np.float64],
-    velocity_matching: int,
-    migration: bool,
-    v_ref: float,
-    a: float,
-    b: float,
-    d_ref: float,
-    r: float,
-    delta: float,
-    k: float,
-    c_vm: float,
-    r0: float,
-    lam: float,
-    c_pm_obs: float,
-    c_vm_obs: float,
-    dt: float,
-    noise: npt.NDArray[np.float64],
-    max_v: float,
-    max_a: float,
-) -> npt.NDArray[np.float64]:
-    """(N, 3) velocity commands, NED [m/s]: v + dt a in (north, east, up), back to NED, plus
-    ``noise`` ((N, 3), or (0, 3) for none), then the caps (``inf``: none).
-
-    Inputs are NED; ``u_ref`` too. Spheres (S, 4) and arena (3, 2) are NED, turned to 'up'
-    unless ``z_up_geometry`` (SwarmLab reads them as 'up' already, quirk Q9).
-    ``a`` = ``acceleration`` plus, with ``migration``, c_vm (v_ref u_ref - v).
-    """
-    n = pos.shape[0]
-    pos_up = np.empty((n, 3))
-    vel_up = np.empty((n, 3))
-    for i in numba.prange(n):
         for q in range(3):
-            pos_up[i, q] = pos[i, q] * UP[q]
-            vel_up[i, q] = vel[i, q] * UP[q]
-    u_up = u_ref * UP
-    spheres_up = spheres.copy()
-    arena_up = arena.copy()
-    if not z_up_geometry:
-        spheres_up[:, 2] *= -1.0
-        arena_up[2, 0] = -arena[2, 1]
-        arena_up[2, 1] = -arena[2, 0]
-    acc = acceleration(
-        pos_up, vel_up, nbr_idx, nbr_count, cylinders, spheres_up, arena_up, use_arena,
-        arena_swarmlab_ramp, u_up, velocity_matching, a, b, d_ref, r, delta, k, c_vm, r0, lam,
-        c_pm_obs, c_vm_obs,
-    )  # fmt: skip
-    cmd = np.empty((n, 3))
-    noisy = noise.shape[0] > 0
-    for i in numba.prange(n):
-        for q in range(3):
-            acc_q = acc[i, q]
+            acc_q = out[i, q]
             if migration:
-                acc_q += c_vm * (v_ref * u_up[q] - vel_up[i, q])
-            cmd[i, q] = (vel_up[i, q] + dt * acc_q) * UP[q]
+                acc_q += c_vm * (v_ref * u_ref[q] - vel[i, q])
+            cmd[i, q] = (vel[i, q] + dt * acc_q) * UP[q]
             if noisy:
                 cmd[i, q] += noise[i, q]
-        saturate_row(cmd, vel, i, max_v, max_a, dt)
+        saturate_row(cmd, vel_ned, i, max_v, max_a, dt)
     return cmd
 
 

@@ -97,7 +97,7 @@ def _shill(
 
 
 @numba.njit(cache=True, parallel=PARALLEL)
-def interaction_velocity(
+def velocity_command(
     pos: npt.NDArray[np.float64],
     vel: npt.NDArray[np.float64],
     nbr_idx: npt.NDArray[np.int64],
@@ -118,8 +118,18 @@ def interaction_velocity(
     p_shill: float,
     a_shill: float,
     friction_sign: float,
+    mode: int,
+    v_ref: float,
+    u_ref: npt.NDArray[np.float64],
+    x_goal: npt.NDArray[np.float64],
+    noise: npt.NDArray[np.float64],
+    max_v: float,
+    max_a: float,
+    dt: float,
 ) -> npt.NDArray[np.float64]:
-    """(N, 3) sum v_rep + v_fric + v_wall + v_obs of spec §6.2–6.5 [m/s], NED.
+    """(N, 3) velocity commands, NED [m/s]: v_rep + v_fric + v_wall + v_obs of spec §6.2–6.5,
+    plus the navigation term (``mode`` a code of ``NAVIGATION_MODES``) and ``noise`` ((N, 3),
+    or (0, 3) for none), then the caps (``inf``: none).
 
     ``friction_sign`` is +1 for SwarmLab's (v_i - v_j) direction and -1 for (v_j - v_i).
     Chunks of agents run in parallel (sim.parallel).
@@ -194,55 +204,11 @@ def interaction_velocity(
                 _shill(
                     out, i, vel[i], shill_vel, 2, dc - cylinders[c, 2], r0_shill, a_shill, p_shill
                 )
-    return out
-
-
-@numba.njit(cache=True, parallel=PARALLEL)
-def velocity_command(
-    pos: npt.NDArray[np.float64],
-    vel: npt.NDArray[np.float64],
-    nbr_idx: npt.NDArray[np.int64],
-    nbr_count: npt.NDArray[np.int64],
-    cylinders: npt.NDArray[np.float64],
-    spheres: npt.NDArray[np.float64],
-    arena: npt.NDArray[np.float64],
-    use_arena: bool,
-    r0_rep: float,
-    p_rep: float,
-    r0_fric: float,
-    c_fric: float,
-    v_fric: float,
-    p_fric: float,
-    a_fric: float,
-    r0_shill: float,
-    v_shill: float,
-    p_shill: float,
-    a_shill: float,
-    friction_sign: float,
-    mode: int,
-    v_ref: float,
-    u_ref: npt.NDArray[np.float64],
-    x_goal: npt.NDArray[np.float64],
-    noise: npt.NDArray[np.float64],
-    max_v: float,
-    max_a: float,
-    dt: float,
-) -> npt.NDArray[np.float64]:
-    """(N, 3) velocity commands, NED [m/s]: ``interaction_velocity`` + the navigation term
-    (``mode`` a code of ``NAVIGATION_MODES``) + ``noise`` ((N, 3), or (0, 3) for none), then
-    the caps (``inf``: none)."""
-    out = interaction_velocity(
-        pos, vel, nbr_idx, nbr_count, cylinders, spheres, arena, use_arena, r0_rep, p_rep,
-        r0_fric, c_fric, v_fric, p_fric, a_fric, r0_shill, v_shill, p_shill, a_shill,
-        friction_sign,
-    )  # fmt: skip
-    noisy = noise.shape[0] > 0
-    for i in numba.prange(pos.shape[0]):
-        add_navigation_row(out, i, pos, vel, mode, v_ref, u_ref, x_goal)
-        if noisy:
-            for q in range(3):
-                out[i, q] += noise[i, q]
-        saturate_row(out, vel, i, max_v, max_a, dt)
+            add_navigation_row(out, i, pos, vel, mode, v_ref, u_ref, x_goal)
+            if noise.shape[0] > 0:
+                for q in range(3):
+                    out[i, q] += noise[i, q]
+            saturate_row(out, vel, i, max_v, max_a, dt)
     return out
 
 
