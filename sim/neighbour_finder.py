@@ -568,19 +568,26 @@ def _update_rows(
     0 < d < radius, ties by index; its new margin is stored, and its slack returned: > 0 when
     no non-candidate can be a member (the selection is then exact), <= 0 when the candidate
     list must be renewed. Rows are independent; chunks of them run in parallel (sim.parallel).
+
+    A selected row keeps its members first in its candidate list, in set order
+    (``cand[i, :count[i]] == idx[i, :count[i]]``), so that a check reads the members'
+    distances among the candidates'. Distances are compared squared (one square root per
+    member, not per candidate); the square root is monotonic, so the order is that of the
+    distances, up to pairs whose squares differ by less than the root's rounding.
     """
     n_rows = rows.shape[0]
     slack = np.empty(n_rows)
     chunks = n_chunks(n_rows)
     for chunk in numba.prange(chunks):  # one scratch set per chunk
         best_d = np.empty(k)
-        best_j = np.empty(k, np.int64)
-        dists = np.empty(cand.shape[1])
+        best_q = np.empty(k, np.int64)
+        sq = np.empty(cand.shape[1])
+        row = np.empty(cand.shape[1], np.int64)
         start, stop = chunk_range(n_rows, chunks, chunk)
         for t in range(start, stop):
             slack[t] = _update_row(
                 rows[t], pos, cand, lims, k, radius, drift, drift_at_select, margin, idx,
-                count, dist, best_d, best_j, dists,
+                count, dist, best_d, best_q, sq, row,
             )  # fmt: skip
     return slack
 
@@ -600,10 +607,13 @@ def _update_row(
     count: npt.NDArray[np.int64],
     dist: npt.NDArray[np.float64],
     best_d: npt.NDArray[np.float64],
-    best_j: npt.NDArray[np.int64],
-    dists: npt.NDArray[np.float64],
+    best_q: npt.NDArray[np.int64],
+    sq: npt.NDArray[np.float64],
+    row: npt.NDArray[np.int64],
 ) -> float:
-    """Row ``i`` of ``_update_rows`` (its slack); ``best_d``, ``best_j``, ``dists`` are scratch."""
+    """Row ``i`` of ``_update_rows`` (its slack); ``best_d``, ``best_q``, ``sq``, ``row`` are
+    scratch (squared distances and candidate positions of the set, the candidates' squared
+    distances, a reordered candidate row)."""
     m = cand.shape[1]
     xi = pos[i, 0]
     yi = pos[i, 1]
@@ -611,7 +621,7 @@ def _update_row(
     c = count[i]
     if drift - drift_at_select[i] < margin[i]:
         for p in range(c):
-            j = idx[i, p]
+            j = cand[i, p]
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
             dz = pos[j, 2] - zi
@@ -623,71 +633,71 @@ def _update_row(
         dx = pos[j, 0] - xi
         dy = pos[j, 1] - yi
         dz = pos[j, 2] - zi
-        dists[q] = np.sqrt(dx * dx + dy * dy + dz * dz)
-    # 1. is the current set still the k nearest within radius? Members are candidates
-    # (a row is selected anew whenever its list changes), so it is iff no other
-    # candidate is as close as its farthest member (c = k) or within radius (c < k),
-    # and no non-candidate can be (lim).
-    farthest = 0.0
+        sq[q] = dx * dx + dy * dy + dz * dz
+    radius_sq = radius * radius
+    # 1. is the current set (the first c candidates) still the k nearest within radius? It
+    # is iff no other candidate is as close as its farthest member (c = k) or within radius
+    # (c < k), no member is coincident, and no non-candidate can be closer (lim).
+    far_sq = 0.0
     coincident_member = False
     for p in range(c):
-        j = idx[i, p]
-        dx = pos[j, 0] - xi
-        dy = pos[j, 1] - yi
-        dz = pos[j, 2] - zi
-        d = np.sqrt(dx * dx + dy * dy + dz * dz)
-        best_d[p] = d
-        farthest = max(farthest, d)
-        coincident_member |= d == 0.0
-    bound = farthest if c == k else radius
-    inside = 0  # candidates with 0 < d <= farthest (c = k) or 0 < d < radius (c < k)
-    nearest_out = lim  # nearest non-member, coincident ones counting as 0
-    for q in range(m):
-        d = dists[q]
-        inside += (d > 0.0) & ((d <= bound) if c == k else (d < bound))
-        nearest_out = min(nearest_out, d if (d > farthest) | (d == 0.0) else np.inf)
-    if c == k:
-        valid = inside == c and farthest < radius and farthest < lim
-    else:
-        valid = inside == c and farthest < radius and lim >= radius
-    if valid and not coincident_member and margin[i] != -np.inf:  # same set and order
+        far_sq = max(far_sq, sq[p])
+        coincident_member |= sq[p] == 0.0
+    farthest = np.sqrt(far_sq)
+    beyond_lim = farthest < lim if c == k else lim >= radius
+    valid = farthest < radius and beyond_lim and not coincident_member and margin[i] != -np.inf
+    near_sq = np.inf  # nearest non-member, coincident ones counting as 0
+    if valid:
+        bound_sq = far_sq if c == k else radius_sq
+        for q in range(c, m):
+            s = sq[q]
+            near_sq = min(near_sq, s)
+            if s > 0.0 and (s <= bound_sq if c == k else s < bound_sq):
+                valid = False
+                break
+    if valid:  # same set and order
         for p in range(c):
-            dist[i, p] = best_d[p]
+            dist[i, p] = np.sqrt(sq[p])
         cnt = c
-    else:  # 2. select anew: insertion keeping (distance, index) order
-        nearest_out = lim
+    else:  # 2. select anew: insertion keeping (squared distance, index) order
+        near_sq = np.inf
         cnt = 0
         for q in range(m):
-            d = dists[q]
+            s = sq[q]
             j = cand[i, q]
-            if d == 0.0:  # coincident: not a neighbour now, may become one next step
-                nearest_out = 0.0
+            if s == 0.0:  # coincident: not a neighbour now, may become one next step
+                near_sq = 0.0
                 continue
-            if not d < radius or (
-                cnt == k and (d > best_d[k - 1] or (d == best_d[k - 1] and j > best_j[k - 1]))
+            if not s < radius_sq or (
+                cnt == k
+                and (s > best_d[k - 1] or (s == best_d[k - 1] and j > cand[i, best_q[k - 1]]))
             ):
-                nearest_out = min(nearest_out, d)
+                near_sq = min(near_sq, s)
                 continue
             if cnt == k:
-                nearest_out = min(nearest_out, best_d[k - 1])
+                near_sq = min(near_sq, best_d[k - 1])
             p = cnt if cnt < k else k - 1
-            while p > 0 and (best_d[p - 1] > d or (best_d[p - 1] == d and best_j[p - 1] > j)):
+            while p > 0 and (
+                best_d[p - 1] > s or (best_d[p - 1] == s and cand[i, best_q[p - 1]] > j)
+            ):
                 best_d[p] = best_d[p - 1]
-                best_j[p] = best_j[p - 1]
+                best_q[p] = best_q[p - 1]
                 p -= 1
-            best_d[p] = d
-            best_j[p] = j
+            best_d[p] = s
+            best_q[p] = q
             if cnt < k:
                 cnt += 1
+        _members_first(cand[i], best_q, cnt, row)
         for p in range(k):
             if p < cnt:
-                idx[i, p] = best_j[p]
-                dist[i, p] = best_d[p]
+                idx[i, p] = cand[i, p]
+                dist[i, p] = np.sqrt(best_d[p])
             else:
                 idx[i, p] = -1
                 dist[i, p] = np.inf
         count[i] = cnt
-        farthest = best_d[cnt - 1] if cnt > 0 else 0.0
+        farthest = np.sqrt(best_d[cnt - 1]) if cnt > 0 else 0.0
+    nearest_out = min(lim, np.sqrt(near_sq))
     drift_at_select[i] = drift
     if cnt == k:
         margin[i] = min(0.5 * (nearest_out - farthest), radius - farthest)
@@ -698,3 +708,25 @@ def _update_row(
     if lim >= radius:
         return lim - radius if lim > radius else 1e-300
     return -1.0
+
+
+@numba.njit(cache=True, inline="always")
+def _members_first(
+    cand_row: npt.NDArray[np.int64],
+    member_q: npt.NDArray[np.int64],
+    cnt: int,
+    row: npt.NDArray[np.int64],
+) -> None:
+    """Reorder ``cand_row`` (m,) in place: the candidates at positions ``member_q[:cnt]``
+    first, in that order, then the others in their order; ``row`` (m,) is scratch."""
+    m = cand_row.shape[0]
+    for q in range(m):
+        row[q] = cand_row[q]
+    for p in range(cnt):
+        cand_row[p] = row[member_q[p]]
+        row[member_q[p]] = -1
+    fill = cnt
+    for q in range(m):
+        if row[q] >= 0:
+            cand_row[fill] = row[q]
+            fill += 1
