@@ -172,6 +172,7 @@ def velocity_command(
     pos_ned: npt.NDArray[np.float64],
     vel_ned: npt.NDArray[np.float64],
     nbr_idx: npt.NDArray[np.int64],
+    nbr_dist: npt.NDArray[np.float64],
     nbr_count: npt.NDArray[np.int64],
     cylinders: npt.NDArray[np.float64],
     spheres_ned: npt.NDArray[np.float64],
@@ -208,7 +209,8 @@ def velocity_command(
     (SwarmLab reads them as 'up' already, quirk Q9). ``velocity_matching``: 0 none (migration
     supplies the navigation term), 1 c_vm sum_j (v_j - v_i), 2 SwarmLab's linear-indexing
     variant (Q3): c_vm times element j (column-major) of the 3 x N matrix V - v_i, added to
-    all axes. Agents run in parallel (sim.parallel).
+    all axes. ``nbr_dist`` holds |p_j - p_i| of the neighbour sets (``Neighbours.dist``, not
+    recomputed). Agents run in parallel (sim.parallel).
     """
     n = pos_ned.shape[0]
     pos = np.empty((n, 3))
@@ -238,7 +240,7 @@ def velocity_command(
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
             dz = pos[j, 2] - zi
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            d = nbr_dist[i, m]
             g = pair_gain(d, a, b, d_ref, r, delta, k) / d
             ox += g * dx
             oy += g * dy
@@ -349,6 +351,7 @@ def olfati_saber(inp: AlgorithmInput) -> npt.NDArray[np.float64]:
         inp.pos,
         inp.vel,
         inp.neighbours.idx,
+        inp.neighbours.dist,
         inp.neighbours.count,
         world.cylinders,
         world.spheres,

@@ -101,6 +101,7 @@ def velocity_command(
     pos: npt.NDArray[np.float64],
     vel: npt.NDArray[np.float64],
     nbr_idx: npt.NDArray[np.int64],
+    nbr_dist: npt.NDArray[np.float64],
     nbr_count: npt.NDArray[np.int64],
     cylinders: npt.NDArray[np.float64],
     spheres: npt.NDArray[np.float64],
@@ -132,7 +133,8 @@ def velocity_command(
     or (0, 3) for none), then the caps (``inf``: none).
 
     ``friction_sign`` is +1 for SwarmLab's (v_i - v_j) direction and -1 for (v_j - v_i).
-    Chunks of agents run in parallel (sim.parallel).
+    ``nbr_dist`` holds d_ij = |p_j - p_i| of the neighbour sets (``Neighbours.dist``, not
+    recomputed). Chunks of agents run in parallel (sim.parallel).
     """
     n = pos.shape[0]
     out = np.zeros((n, 3))
@@ -152,7 +154,7 @@ def velocity_command(
                 dx = pos[j, 0] - xi
                 dy = pos[j, 1] - yi
                 dz = pos[j, 2] - zi
-                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                d = nbr_dist[i, m]
                 g = p_rep * (d - r0_rep) / d
                 ox += g * dx
                 oy += g * dy
@@ -228,6 +230,7 @@ def vasarhelyi(inp: AlgorithmInput) -> npt.NDArray[np.float64]:
         inp.pos,
         inp.vel,
         inp.neighbours.idx,
+        inp.neighbours.dist,
         inp.neighbours.count,
         world.cylinders,
         world.spheres,
