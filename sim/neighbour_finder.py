@@ -160,6 +160,7 @@ class NeighbourFinder:
             self._drift,
             self._drift_at_select,
             self._margin,
+            self._spread,
             self._idx,
             self._count,
             self._dist,
@@ -181,6 +182,7 @@ class NeighbourFinder:
         self._drift_at_select = np.zeros(n)
         self._cand = np.zeros((n, self._m), np.int64)
         self._far = np.zeros(n)
+        self._spread = np.zeros(n)  # farthest candidate's distance at the row's last check
         self._lim = np.zeros(n)
         self._rate = np.zeros(n)  # last step's decrease of lim
         self._reach = 0.0
@@ -200,8 +202,8 @@ class NeighbourFinder:
         if rows is None:
             rows = self._all_rows
             guess = _typical_spacing(pos) * ((m + 1) / (4.0 * np.pi / 3.0)) ** (1.0 / 3.0)
-        else:  # a little beyond where the (m + 1)-th nearest was at the last rebuild
-            guess = 1.05 * self._far[rows]
+        else:  # where the farthest candidate is now: the (m + 1)-th nearest is about there
+            guess = 1.05 * self._spread[rows]
         self._cand[rows], self._far[rows] = nearest_others(pos, rows, m, guess)
         self._lim[rows] = self._far[rows]
         finite = self._far[np.isfinite(self._far)]
@@ -338,10 +340,12 @@ def _nearest_row(
     buf_j: npt.NDArray[np.int64],
 ) -> float:
     """Agent ``i``'s row of ``_grid_nearest``: its m nearest into ``out_idx`` (m,), and the
-    (m + 1)-th nearest distance returned; the search starts at half side ``reach``."""
+    (m + 1)-th nearest distance returned; the search starts at half side ``reach``. Distances
+    are compared squared (see ``_update_rows``)."""
     nx, ny, nz = dims[0], dims[1], dims[2]
     xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
     while True:
+        reach_sq = reach * reach
         x0 = max(int((xi - reach - lo[0]) / cell), 0)
         x1 = min(int((xi + reach - lo[0]) / cell), nx - 1)
         y0 = max(int((yi - reach - lo[1]) / cell), 0)
@@ -359,8 +363,8 @@ def _nearest_row(
                     dx = pos[j, 0] - xi
                     dy = pos[j, 1] - yi
                     dz = pos[j, 2] - zi
-                    d = np.sqrt(dx * dx + dy * dy + dz * dz)
-                    if (d <= reach or whole) and j != i:
+                    d = dx * dx + dy * dy + dz * dz
+                    if (d <= reach_sq or whole) and j != i:
                         buf_d[found] = d
                         buf_j[found] = j
                         found += 1
@@ -384,7 +388,7 @@ def _nearest_row(
             out_idx[kept] = buf_j[best]
             buf_j[best] = -1
             kept += 1
-    return far
+    return np.sqrt(far)
 
 
 @numba.njit(cache=True)
@@ -557,6 +561,7 @@ def _update_rows(
     drift: float,
     drift_at_select: npt.NDArray[np.float64],
     margin: npt.NDArray[np.float64],
+    spread: npt.NDArray[np.float64],
     idx: npt.NDArray[np.int64],
     count: npt.NDArray[np.int64],
     dist: npt.NDArray[np.float64],
@@ -567,7 +572,9 @@ def _update_rows(
     ``inf``). Any other row is selected anew from its candidates: the k nearest with
     0 < d < radius, ties by index; its new margin is stored, and its slack returned: > 0 when
     no non-candidate can be a member (the selection is then exact), <= 0 when the candidate
-    list must be renewed. Rows are independent; chunks of them run in parallel (sim.parallel).
+    list must be renewed. A checked row also stores in ``spread`` its farthest candidate's
+    distance (where a renewal's search starts). Rows are independent; chunks of them run in
+    parallel (sim.parallel).
 
     A selected row keeps its members first in its candidate list, in set order
     (``cand[i, :count[i]] == idx[i, :count[i]]``), so that a check reads the members'
@@ -586,8 +593,8 @@ def _update_rows(
         start, stop = chunk_range(n_rows, chunks, chunk)
         for t in range(start, stop):
             slack[t] = _update_row(
-                rows[t], pos, cand, lims, k, radius, drift, drift_at_select, margin, idx,
-                count, dist, best_d, best_q, sq, row,
+                rows[t], pos, cand, lims, k, radius, drift, drift_at_select, margin, spread,
+                idx, count, dist, best_d, best_q, sq, row,
             )  # fmt: skip
     return slack
 
@@ -603,6 +610,7 @@ def _update_row(
     drift: float,
     drift_at_select: npt.NDArray[np.float64],
     margin: npt.NDArray[np.float64],
+    spread: npt.NDArray[np.float64],
     idx: npt.NDArray[np.int64],
     count: npt.NDArray[np.int64],
     dist: npt.NDArray[np.float64],
@@ -628,12 +636,15 @@ def _update_row(
             dist[i, p] = np.sqrt(dx * dx + dy * dy + dz * dz)
         return np.inf
     lim = lims[i]  # no non-candidate is closer
+    widest = 0.0
     for q in range(m):
         j = cand[i, q]
         dx = pos[j, 0] - xi
         dy = pos[j, 1] - yi
         dz = pos[j, 2] - zi
         sq[q] = dx * dx + dy * dy + dz * dz
+        widest = max(widest, sq[q])
+    spread[i] = np.sqrt(widest)
     radius_sq = radius * radius
     # 1. is the current set (the first c candidates) still the k nearest within radius? It
     # is iff no other candidate is as close as its farthest member (c = k) or within radius
