@@ -135,20 +135,28 @@ class NeighbourFinder:
         if self._n != n:
             self._start(pos)
         rows = self._all_rows
-        slack = self._update(pos, rows, radius)
+        # new arrays every step (filled whole by the kernel): the caller may keep the sets
+        previous = self._count
+        self._idx = np.empty((n, self._k), np.int64)
+        self._dist = np.empty((n, self._k))
+        self._count = np.empty(n, np.int64)
+        slack = self._update(pos, rows, radius, previous)
         if slack.min() <= 0.0:
             stale = rows[slack <= RENEW_AHEAD * np.maximum(self._rate, 1e-9)]
             self._rebuild(pos, stale)
             self._margin[stale] = -np.inf  # members must come from the new lists
-            if (self._update(pos, stale, radius) <= 0).any():
+            if (self._update(pos, stale, radius, self._count) <= 0).any():
                 self.fallbacks += 1  # e.g. many coincident agents: the reference, this once
                 self._margin[:] = -1.0
                 return select_neighbours(pos, self.r, self.max_neig)
-        # copies: the caller may keep the sets while the finder moves on
-        return Neighbours(self._idx.copy(), self._dist.copy(), self._count.copy())
+        return Neighbours(self._idx, self._dist, self._count)
 
     def _update(
-        self, pos: npt.NDArray[np.float64], rows: npt.NDArray[np.int64], radius: float
+        self,
+        pos: npt.NDArray[np.float64],
+        rows: npt.NDArray[np.int64],
+        radius: float,
+        previous_count: npt.NDArray[np.int64],
     ) -> npt.NDArray[np.float64]:
         args = (
             pos,
@@ -161,6 +169,7 @@ class NeighbourFinder:
             self._drift_at_select,
             self._margin,
             self._spread,
+            previous_count,
             self._idx,
             self._count,
             self._dist,
@@ -562,11 +571,14 @@ def _update_rows(
     drift_at_select: npt.NDArray[np.float64],
     margin: npt.NDArray[np.float64],
     spread: npt.NDArray[np.float64],
+    previous_count: npt.NDArray[np.int64],
     idx: npt.NDArray[np.int64],
     count: npt.NDArray[np.int64],
     dist: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
-    """Bring the sets of ``rows`` up to date in place (see NeighbourFinder for the bounds).
+    """Write the sets of ``rows`` into ``idx``, ``dist``, ``count`` (whole rows), from the
+    candidate lists and ``previous_count``, the sizes of the sets they hold (see
+    NeighbourFinder for the bounds).
 
     A row whose margin still holds keeps its set and gets its members' distances (slack
     ``inf``). Any other row is selected anew from its candidates: the k nearest with
@@ -577,7 +589,7 @@ def _update_rows(
     parallel (sim.parallel).
 
     A selected row keeps its members first in its candidate list, in set order
-    (``cand[i, :count[i]] == idx[i, :count[i]]``), so that a check reads the members'
+    (``cand[i, :count[i]]`` is the set), so that a check reads the members'
     distances among the candidates'. Distances are compared squared (one square root per
     member, not per candidate); the square root is monotonic, so the order is that of the
     distances, up to pairs whose squares differ by less than the root's rounding.
@@ -594,7 +606,7 @@ def _update_rows(
         for t in range(start, stop):
             slack[t] = _update_row(
                 rows[t], pos, cand, lims, k, radius, drift, drift_at_select, margin, spread,
-                idx, count, dist, best_d, best_q, sq, row,
+                previous_count, idx, count, dist, best_d, best_q, sq, row,
             )  # fmt: skip
     return slack
 
@@ -611,6 +623,7 @@ def _update_row(
     drift_at_select: npt.NDArray[np.float64],
     margin: npt.NDArray[np.float64],
     spread: npt.NDArray[np.float64],
+    previous_count: npt.NDArray[np.int64],
     idx: npt.NDArray[np.int64],
     count: npt.NDArray[np.int64],
     dist: npt.NDArray[np.float64],
@@ -626,14 +639,20 @@ def _update_row(
     xi = pos[i, 0]
     yi = pos[i, 1]
     zi = pos[i, 2]
-    c = count[i]
+    c = previous_count[i]
     if drift - drift_at_select[i] < margin[i]:
-        for p in range(c):
-            j = cand[i, p]
-            dx = pos[j, 0] - xi
-            dy = pos[j, 1] - yi
-            dz = pos[j, 2] - zi
-            dist[i, p] = np.sqrt(dx * dx + dy * dy + dz * dz)
+        for p in range(k):
+            if p < c:
+                j = cand[i, p]
+                dx = pos[j, 0] - xi
+                dy = pos[j, 1] - yi
+                dz = pos[j, 2] - zi
+                idx[i, p] = j
+                dist[i, p] = np.sqrt(dx * dx + dy * dy + dz * dz)
+            else:
+                idx[i, p] = -1
+                dist[i, p] = np.inf
+        count[i] = c
         return np.inf
     lim = lims[i]  # no non-candidate is closer
     widest = 0.0
@@ -667,8 +686,14 @@ def _update_row(
                 valid = False
                 break
     if valid:  # same set and order
-        for p in range(c):
-            dist[i, p] = np.sqrt(sq[p])
+        for p in range(k):
+            if p < c:
+                idx[i, p] = cand[i, p]
+                dist[i, p] = np.sqrt(sq[p])
+            else:
+                idx[i, p] = -1
+                dist[i, p] = np.inf
+        count[i] = c
         cnt = c
     else:  # 2. select anew: insertion keeping (squared distance, index) order
         near_sq = np.inf
