@@ -126,7 +126,7 @@ LAMBDA2_NCV = 8
 LOBPCG_MIN = DENSE_LAMBDA2_MAX + 1
 """From this many agents λ2 comes from preconditioned LOBPCG, with the LU path as the fallback.
 Measured on the bench's graphs (r = 150 m, max_neig = 10), whole solves: at 256 agents 1.6 ms
-against the LU path's 2.0, at 1024 about 5.5 ms against 12 to 14, at 10 000 about 0.08 s
+against the LU path's 2.0, at 1024 about 4.5 ms against 12 to 14, at 10 000 about 0.08 s
 against 1.15 s."""
 
 LOBPCG_BLOCK = 3
@@ -399,7 +399,7 @@ def algebraic_connectivity(
     vector, so results are reproducible. On random geometric graphs (r = 150 m, max_neig = 10)
     the LU path agrees with the dense solver to 2e-13 relative at N = 1000 and takes about
     12 ms at N = 1024 and 0.5 to 1.1 s at N = 10 000, most of it in the LU factorisation.
-    From ``LOBPCG_MIN`` nodes, preconditioned LOBPCG comes first (about 5.5 ms at N = 1024 and
+    From ``LOBPCG_MIN`` nodes, preconditioned LOBPCG comes first (about 4.5 ms at N = 1024 and
     0.08 s at N = 10 000, agreeing with the LU path to about 1e-12 relative; see
     ``_lobpcg_lambda2``), the LU path only when LOBPCG cannot vouch for its value.
 
@@ -640,7 +640,7 @@ def sample_metrics(
 ) -> dict[str, float]:
     """Every metric of ``METRIC_NAMES`` for one snapshot (definitions in the module docstring).
 
-    Cost with r = 150 m, max_neig = 10: about 15 ms at N = 1024 and 0.15 s at N = 10 000
+    Cost with r = 150 m, max_neig = 10: about 10 ms at N = 1024 and at most 0.15 s at N = 10 000
     (2 cores), half or more of it λ2; sample at a period, not every step.
 
     Args:

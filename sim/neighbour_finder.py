@@ -63,11 +63,12 @@ class NeighbourFinder:
       is reached, ``r - a_i`` and ``b_i - r`` when fewer than nn agents are within r. Such rows
       only get their members' current distances. Otherwise the row is checked against its
       candidates: still exact if no other candidate is as close as its farthest member (or
-      within r, below the cap) and lim_i is beyond it; members are always candidates, as a
-      row is selected anew whenever its list changes. Else it is selected anew.
+      within r, below the cap) and lim_i is beyond it; members are always candidates (the
+      first ones of the row), as a row is selected anew whenever its list changes. Else it
+      is selected anew.
 
     Each step one compiled kernel does this for every agent, chunks of rows in parallel
-    (:mod:`sim.parallel`): about 0.1 to 0.2 us of one core per agent. The sets equal
+    (:mod:`sim.parallel`): about 0.1 us of one core per agent. The sets equal
     :func:`select_neighbours` at every step (tests check it); rows are nearest-first as of
     the agent's last selection.
 
