@@ -225,11 +225,14 @@ class Simulation:
     def _count_collisions(self, pos: npt.NDArray[np.float64], nbrs: Neighbours) -> None:
         """Per-step counters of spec §6.7: neighbour pairs closer than 2 r_coll, agents within
         r_coll of an obstacle surface; and the nearest distances ever seen."""
-        pairs, colliding = close_pairs(nbrs, 2.0 * self.config.swarm.r_coll)
-        self.totals["agent_collision_steps"] += pairs
-        if nbrs.dist.size:
-            nearest = float(nbrs.dist.min())
-            self.totals["min_agent_distance"] = min(self.totals["min_agent_distance"], nearest)
+        threshold = 2.0 * self.config.swarm.r_coll
+        nearest = float(nbrs.dist.min()) if nbrs.dist.size else np.inf
+        if nearest < threshold:
+            pairs, colliding = close_pairs(nbrs, threshold)
+            self.totals["agent_collision_steps"] += pairs
+        else:  # no neighbour pair is that close (the common case): nothing to count
+            colliding = np.zeros(pos.shape[0], np.bool_)
+        self.totals["min_agent_distance"] = min(self.totals["min_agent_distance"], nearest)
         if self.world.n_obstacles:
             surface = surface_distances(self.world, pos)
             hit = surface < self.config.swarm.r_coll
