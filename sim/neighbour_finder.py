@@ -642,18 +642,13 @@ def _update_row(
     zi = pos[i, 2]
     c = previous_count[i]
     if drift - drift_at_select[i] < margin[i]:
-        for p in range(k):
-            if p < c:
-                j = cand[i, p]
-                dx = pos[j, 0] - xi
-                dy = pos[j, 1] - yi
-                dz = pos[j, 2] - zi
-                idx[i, p] = j
-                dist[i, p] = np.sqrt(dx * dx + dy * dy + dz * dz)
-            else:
-                idx[i, p] = -1
-                dist[i, p] = np.inf
-        count[i] = c
+        for p in range(c):
+            j = cand[i, p]
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            dz = pos[j, 2] - zi
+            sq[p] = dx * dx + dy * dy + dz * dz
+        _write_set(i, cand, sq, c, idx, dist, count)
         return np.inf
     lim = lims[i]  # no non-candidate is closer
     widest = 0.0
@@ -687,14 +682,6 @@ def _update_row(
                 valid = False
                 break
     if valid:  # same set and order
-        for p in range(k):
-            if p < c:
-                idx[i, p] = cand[i, p]
-                dist[i, p] = np.sqrt(sq[p])
-            else:
-                idx[i, p] = -1
-                dist[i, p] = np.inf
-        count[i] = c
         cnt = c
     else:  # 2. select anew: insertion keeping (squared distance, index) order
         near_sq = np.inf
@@ -725,15 +712,10 @@ def _update_row(
             if cnt < k:
                 cnt += 1
         _members_first(cand[i], best_q, cnt, row)
-        for p in range(k):
-            if p < cnt:
-                idx[i, p] = cand[i, p]
-                dist[i, p] = np.sqrt(best_d[p])
-            else:
-                idx[i, p] = -1
-                dist[i, p] = np.inf
-        count[i] = cnt
+        for p in range(cnt):
+            sq[p] = best_d[p]  # the members' squared distances, in their new places
         farthest = np.sqrt(best_d[cnt - 1]) if cnt > 0 else 0.0
+    _write_set(i, cand, sq, cnt, idx, dist, count)
     nearest_out = min(lim, np.sqrt(near_sq))
     drift_at_select[i] = drift
     if cnt == k:
@@ -745,6 +727,28 @@ def _update_row(
     if lim >= radius:
         return lim - radius if lim > radius else 1e-300
     return -1.0
+
+
+@numba.njit(cache=True, inline="always")
+def _write_set(
+    i: int,
+    cand: npt.NDArray[np.int64],
+    sq: npt.NDArray[np.float64],
+    cnt: int,
+    idx: npt.NDArray[np.int64],
+    dist: npt.NDArray[np.float64],
+    count: npt.NDArray[np.int64],
+) -> None:
+    """Row i of the sets: its first ``cnt`` candidates at the square roots of ``sq`` (the
+    squared distances), then padding (-1, inf)."""
+    for p in range(idx.shape[1]):
+        if p < cnt:
+            idx[i, p] = cand[i, p]
+            dist[i, p] = np.sqrt(sq[p])
+        else:
+            idx[i, p] = -1
+            dist[i, p] = np.inf
+    count[i] = cnt
 
 
 @numba.njit(cache=True, inline="always")
