@@ -229,10 +229,10 @@ def neighbour_order(vel: FloatArray, directed: sp.csr_array) -> float:
     return float(per_agent[kept].mean())
 
 
-def _pairs_fixed(
+def _sets_fixed(
     pos: FloatArray, r: float | None, max_neig: int | None, strict: Neighbours | None = None
-) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], FloatArray]:
-    """Directed pairs (j, i, d_ji) with the topological cut applied per agent.
+) -> Neighbours:
+    """The metric graph's sets (0 < d ≤ r, the max_neig nearest) with the cut per agent.
 
     ``strict``: the sets with d < r at ``pos`` (``select_neighbours``'s default rule), if
     known. Where every agent has its full max_neig neighbours, all strictly within r, the
@@ -245,11 +245,8 @@ def _pairs_fixed(
         radius = np.inf if r is None else float(r)
         full = k > 0 and strict.idx.shape[1] == k and bool(np.all(strict.count == k))
         if full and bool(np.all(strict.dist[:, k - 1] < radius)):
-            rows, cols = strict.pairs()
-            return rows, cols, strict.dist[strict.mask]
-    nb = select_neighbours(pos, r, max_neig, inclusive=True)
-    rows, cols = nb.pairs()
-    return rows, cols, nb.dist[nb.mask]
+            return strict
+    return select_neighbours(pos, r, max_neig, inclusive=True)
 
 
 def _pairs_swarmlab(
@@ -328,7 +325,7 @@ def directed_metric_graph(
         max_neig: topological cap; None for no cap.
         neighbourhood: ``"fixed"`` (per-agent cut) or ``"swarmlab"`` (Q6).
         strict: the algorithms' sets (d < r) at ``pos``, if known; ``"fixed"`` reuses them
-            where they provably equal these sets (see ``_pairs_fixed``).
+            where they provably equal these sets (see ``_sets_fixed``).
 
     Returns:
         (N, N) CSR array, entry (j, i) = d_ij > 0 [m] for each neighbour i of j.
@@ -337,9 +334,13 @@ def directed_metric_graph(
         raise ValueError(f"unknown neighbourhood {neighbourhood!r}; known: {NEIGHBOURHOODS}")
     n = pos.shape[0]
     if neighbourhood == "fixed" or max_neig is None:
-        rows, cols, dist = _pairs_fixed(pos, r, max_neig, strict)
-    else:
-        rows, cols, dist = _pairs_swarmlab(pos, r, max_neig)
+        sets = _sets_fixed(pos, r, max_neig, strict)
+        # each row's members are a prefix of it: the CSR arrays directly, rows in set order
+        mask = sets.mask
+        indptr = np.zeros(n + 1, np.int64)
+        np.cumsum(sets.count, out=indptr[1:])
+        return sp.csr_array((sets.dist[mask], sets.idx[mask], indptr), shape=(n, n))
+    rows, cols, dist = _pairs_swarmlab(pos, r, max_neig)
     return sp.csr_array((dist, (rows, cols)), shape=(n, n))
 
 
