@@ -51,6 +51,11 @@ def add_bench_parser(sub: Any) -> None:
         default=None,
         help="kernel threads (default: NUMBA_NUM_THREADS, every core)",
     )
+    bench.add_argument(
+        "--parts",
+        action="store_true",
+        help="also time each part of the step (neighbours, law, metrics...) and print the shares",
+    )
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
     bench.add_argument(
         "--plot",
@@ -92,17 +97,20 @@ def bench_config_overrides(algorithm: str, dynamics: str, agents: int, duration:
     }
 
 
-def bench_row(algorithm: str, dynamics: str, agents: int, duration: float) -> dict[str, Any]:
-    """Time one configuration; returns the JSON row."""
+def bench_row(
+    algorithm: str, dynamics: str, agents: int, duration: float, *, parts: bool = False
+) -> dict[str, Any]:
+    """Time one configuration; returns the JSON row (with ``parts``, also ``"parts"``: wall
+    seconds per part of the step, see :meth:`Simulation.step_part_seconds`)."""
     config = load_config(None, bench_config_overrides(algorithm, dynamics, agents, duration))
     Simulation(config).step(2)  # warm-up: kernels compiled or loaded from cache
-    simulation = Simulation(config)
+    simulation = Simulation(config, time_parts=parts)
     start = time.perf_counter()
     simulation.run()
     wall = time.perf_counter() - start
     steps = simulation.state.step
     sim_seconds = steps * config.sim.dt
-    return {
+    row = {
         "algorithm": algorithm,
         "dynamics": dynamics,
         "agents": agents,
@@ -113,6 +121,9 @@ def bench_row(algorithm: str, dynamics: str, agents: int, duration: float) -> di
         "rtf": wall / sim_seconds,
         "threads": threads(),
     }
+    if parts:
+        row["parts"] = simulation.step_part_seconds()
+    return row
 
 
 def run_bench_command(args: argparse.Namespace) -> int:
@@ -133,6 +144,8 @@ def run_bench_command(args: argparse.Namespace) -> int:
         set_threads(before)  # numba's setting belongs to the calling thread; give it back
     if args.json:
         print(json.dumps(rows, indent=1))
+    elif args.parts:
+        print_part_shares(rows)
     if args.plot is not None:
         from server.plots import plot_bench
 
@@ -158,7 +171,7 @@ def _bench_rows(
     for algorithm in algorithms:
         for dyn in dynamics:
             for n in agents:
-                row = bench_row(algorithm, dyn, n, args.duration)
+                row = bench_row(algorithm, dyn, n, args.duration, parts=args.parts)
                 rows.append(row)
                 if not args.json:
                     print(
@@ -167,6 +180,38 @@ def _bench_rows(
                         flush=True,
                     )
     return rows
+
+
+PART_LABELS = {
+    "neighbours": "sets",
+    "candidate renewals": "renewals",
+    "collision counters": "collisions",
+    "law": "law",
+    "dynamics": "dynamics",
+    "neighbour bounds": "bounds",
+    "metrics": "metrics",
+    "lambda2": "λ2",
+}
+"""Column titles of the parts table (keys: :meth:`Simulation.step_part_seconds`)."""
+
+
+def print_part_shares(rows: list[dict[str, Any]]) -> None:
+    """Where the time goes: each row's parts as percentages of its wall time."""
+    names = list(rows[0]["parts"])
+    print(
+        "\nshare of wall time, %: sets = neighbour sets, renewals = their candidate lists,"
+        " bounds = drift bounds, λ2 = connectivity solves, metrics = the other metrics"
+    )
+    titles = "".join(f"{PART_LABELS.get(name, name):>11}" for name in names)
+    print(f"{'algorithm':<14}{'dynamics':<12}{'agents':>8}{titles}{'other':>11}")
+    for row in rows:
+        wall = row["wall_seconds"]
+        shares = [100.0 * row["parts"][name] / wall for name in names]
+        print(
+            f"{row['algorithm']:<14}{row['dynamics']:<12}{row['agents']:>8}"
+            + "".join(f"{share:>11.1f}" for share in shares)
+            + f"{100.0 - sum(shares):>11.1f}"
+        )
 
 
 def machine_description() -> str:

@@ -63,6 +63,7 @@ the nearest-neighbour distances follow its run-time plotter (§17.2: all agents)
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Literal
 
@@ -161,11 +162,13 @@ class Lambda2Cache:
             the neighbour graph changes little between samples, so it is close to the new one.
         block: (N, b) the last LOBPCG block (λ2 and the next Ritz vectors), its next start.
         lobpcg_fallbacks: solves where LOBPCG could not vouch for λ2 and the LU path ran.
+        seconds: wall time of the λ2 solves so far [s].
     """
 
     fiedler: FloatArray | None = None
     block: FloatArray | None = None
     lobpcg_fallbacks: int = 0
+    seconds: float = 0.0
 
 
 def _unit(vec: FloatArray) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
@@ -420,6 +423,16 @@ def algebraic_connectivity(
         n_components = int(connected_components(graph, directed=False, return_labels=False))
     if n_components > 1:
         return 0.0
+    start = time.perf_counter()
+    value = _connected_lambda2(graph, cache)
+    if cache is not None:
+        cache.seconds += time.perf_counter() - start
+    return value
+
+
+def _connected_lambda2(graph: sp.csr_array, cache: Lambda2Cache | None) -> float:
+    """λ2 of a connected graph of N ≥ 2 nodes (see ``algebraic_connectivity``)."""
+    n = graph.shape[0]
     degree = np.asarray(graph.sum(axis=1)).ravel()
     if n <= DENSE_LAMBDA2_MAX:
         lap = np.diag(degree) - graph.toarray()

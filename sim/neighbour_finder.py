@@ -7,6 +7,8 @@ uniform-grid search (:func:`nearest_others`).
 
 from __future__ import annotations
 
+import time
+
 import numba
 import numpy as np
 import numpy.typing as npt
@@ -75,6 +77,10 @@ class NeighbourFinder:
     Args:
         r, max_neig: the neighbour rule (see :func:`select_neighbours`).
         candidates: candidate list length (at least 2 nn + ``SPARE_CANDIDATES``).
+
+    Attributes:
+        rebuilds: candidate list searches so far; reselected: rows checked or selected anew;
+        fallbacks: steps answered by the reference; renew_seconds: wall time of renewals [s].
     """
 
     def __init__(self, r: float | None, max_neig: int | None, *, candidates: int = CANDIDATES):
@@ -87,6 +93,7 @@ class NeighbourFinder:
         self.rebuilds = 0
         self.reselected = 0
         self.fallbacks = 0
+        self.renew_seconds = 0.0
         self._last: tuple[npt.NDArray[np.float64], Neighbours] | None = None
 
     def set_rule(self, r: float | None, max_neig: int | None) -> None:
@@ -143,10 +150,13 @@ class NeighbourFinder:
         self._count = np.empty(n, np.int64)
         slack = self._update(pos, rows, radius, previous)
         if slack.min() <= 0.0:
+            start = time.perf_counter()
             stale = rows[slack <= RENEW_AHEAD * np.maximum(self._rate, 1e-9)]
             self._rebuild(pos, stale)
             self._margin[stale] = -np.inf  # members must come from the new lists
-            if (self._update(pos, stale, radius, self._count) <= 0).any():
+            failed = (self._update(pos, stale, radius, self._count) <= 0).any()
+            self.renew_seconds += time.perf_counter() - start
+            if failed:
                 self.fallbacks += 1  # e.g. many coincident agents: the reference, this once
                 self._margin[:] = -1.0
                 return select_neighbours(pos, self.r, self.max_neig)

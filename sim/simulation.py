@@ -34,6 +34,7 @@ from sim.neighbour_finder import NeighbourFinder
 from sim.parallel import one_blas_thread
 from sim.record import RunRecord
 from sim.state import SwarmState
+from sim.timing import NoPartTimes, PartTimes
 from sim.world import World, surface_distances
 
 RUNAWAY_SPEED = 1.0e4
@@ -85,11 +86,15 @@ class Simulation:
     Use ``step(n)`` to advance, ``snapshot()`` to read, ``set_params`` to change live
     parameters between steps (thread-safe), ``reset()`` to start over and ``run()`` to go to
     ``sim.end_time`` and get a :class:`~sim.record.RunRecord`.
+
+    With ``time_parts``, ``part_times.seconds`` accumulates the wall time of each part of
+    the step (:data:`sim.timing.STEP_PARTS`) since the last reset; otherwise no clock is read.
     """
 
-    def __init__(self, config: Config) -> None:
+    def __init__(self, config: Config, *, time_parts: bool = False) -> None:
         self._lock = threading.Lock()
         self._pending: Config | None = None
+        self._time_parts = time_parts
         self.reset(config)
 
     # ---------------------------------------------------------------- construction
@@ -121,6 +126,9 @@ class Simulation:
         self._last_metrics: dict[str, float] = {}
         self._init_recorder()
         self._sample()
+        self.part_times = PartTimes() if self._time_parts else NoPartTimes()
+        self._finder.renew_seconds = 0.0  # the parts count from here, without the start
+        self._lambda2.seconds = 0.0
 
     def _init_recorder(self) -> None:
         cfg = self.config.sim
@@ -180,6 +188,8 @@ class Simulation:
         return self.state
 
     def _step_once(self) -> None:
+        clock = self.part_times
+        clock.start()
         self._apply_pending()
         cfg = self.config
         swarm = cfg.swarm
@@ -187,7 +197,9 @@ class Simulation:
         self._finder.set_rule(swarm.r, swarm.max_neig)
         nbrs = self._finder(state.pos)
         self._neighbours = nbrs
+        clock.mark("neighbours")
         self._count_collisions(state.pos, nbrs)
+        clock.mark("collision counters")
         spec = get_algorithm(swarm.algorithm)
         command = spec.law(
             AlgorithmInput(
@@ -202,12 +214,16 @@ class Simulation:
                 rng=self._noise_rng,
             )
         )
+        clock.mark("law")
         self._check_finite(command, state)
         self._prev_vel = state.vel
         self.state = self._dynamics.step(state, command, cfg.sim.dt, cfg)
+        clock.mark("dynamics")
         self._finder.advance(state.pos, self.state.pos)
+        clock.mark("neighbour bounds")
         if self.state.step % cfg.sim.steps_per_sample == 0:
             self._sample()
+            clock.mark("metrics")
 
     def _check_finite(self, command: npt.NDArray[np.float64], state: SwarmState) -> None:
         top = largest_square_norm(command)
@@ -274,6 +290,21 @@ class Simulation:
         self._n_samples = k + 1
 
     # ---------------------------------------------------------------- reading
+
+    def step_part_seconds(self) -> dict[str, float]:
+        """Wall time [s] of each part of the steps since the last reset (``time_parts``; zeros
+        otherwise): the parts of :data:`sim.timing.STEP_PARTS`, with the candidate renewals
+        taken out of "neighbours" and the λ2 solves out of "metrics"."""
+        seconds = dict(self.part_times.seconds)
+        timed = self._time_parts
+        renewals = self._finder.renew_seconds if timed else 0.0
+        solves = self._lambda2.seconds if timed else 0.0
+        seconds["neighbours"] -= renewals
+        seconds["metrics"] -= solves
+        parts = {"neighbours": seconds.pop("neighbours"), "candidate renewals": renewals}
+        parts.update(seconds)
+        parts["lambda2"] = solves
+        return parts
 
     def snapshot(self) -> Snapshot:
         """A consistent copy of the current state (call from the simulation's thread)."""

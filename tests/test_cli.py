@@ -86,6 +86,31 @@ def test_bench_threads_are_reported_and_given_back(capsys):
     assert threads() == before
 
 
+def test_bench_parts_account_for_the_wall_time(capsys):
+    args = ["bench", "--agents", "300", "--duration", "1.1", "--algorithm", "vasarhelyi"]
+    assert main([*args, "--parts", "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    parts = row["parts"]
+    assert set(parts) == {
+        "neighbours",
+        "candidate renewals",
+        "collision counters",
+        "law",
+        "dynamics",
+        "neighbour bounds",
+        "metrics",
+        "lambda2",
+    }
+    assert all(seconds >= 0 for seconds in parts.values())
+    assert parts["law"] > 0 and parts["lambda2"] > 0  # two samples at 300 agents: LOBPCG
+    assert 0.5 * row["wall_seconds"] < sum(parts.values()) <= row["wall_seconds"]
+    assert main([*args, "--parts"]) == 0
+    out = capsys.readouterr().out
+    assert "share of wall time" in out and "renewals" in out
+    assert main(args + ["--json"]) == 0
+    assert "parts" not in json.loads(capsys.readouterr().out)[0]
+
+
 def test_bench_rejects_bad_options(capsys):
     assert main(["bench", "--agents", "two"]) == 2
     assert "--agents" in capsys.readouterr().err

@@ -215,3 +215,18 @@ def test_collision_counters_see_every_step():
     sim.run()
     assert sim.totals["agent_collision_steps"] >= 1
     assert sim.totals["min_agent_distance"] == pytest.approx(0.8, abs=0.01)
+
+
+def test_part_times_are_off_unless_asked():
+    cfg = load_config("classroom", {"sim.end_time": 0.3})
+    plain = Simulation(cfg)
+    plain.run()
+    assert set(plain.step_part_seconds().values()) == {0.0}
+    timed = Simulation(cfg, time_parts=True)
+    record = timed.run()
+    parts = timed.step_part_seconds()
+    assert parts["law"] > 0 and parts["neighbours"] > 0
+    assert sum(parts.values()) <= record.wall_seconds
+    np.testing.assert_array_equal(timed.state.pos, plain.state.pos)  # timing changes nothing
+    timed.reset()
+    assert set(timed.step_part_seconds().values()) == {0.0}
