@@ -392,8 +392,11 @@ def _nearest_row(
             break
         reach *= 1.4
     # the (m + 1)-th smallest distance, then the m nearest (ties: lower index first)
-    buf_s[:found] = buf_d[:found]
-    far = _kth_smallest(buf_s[:found], m)
+    if found <= RANK_SELECT_MAX:
+        far = _kth_by_rank(buf_d[:found], m)
+    else:
+        buf_s[:found] = buf_d[:found]
+        far = _kth_smallest(buf_s[:found], m)
     kept = 0
     for s in range(found):
         if buf_d[s] < far:
@@ -409,6 +412,28 @@ def _nearest_row(
             buf_j[best] = -1
             kept += 1
     return np.sqrt(far)
+
+
+RANK_SELECT_MAX = 96
+"""Up to this many values the k-th smallest is found by counting ranks (no branches to
+mispredict: about twice as fast as quickselect on 40 to 60 values), above by quickselect."""
+
+
+@numba.njit(cache=True, inline="always")
+def _kth_by_rank(values: npt.NDArray[np.float64], kth: int) -> float:
+    """The ``kth`` smallest (0-based) of ``values``: the value with fewer than kth + 1 values
+    below it and at least kth + 1 at or below it (O(n²) comparisons, for short arrays)."""
+    n = values.shape[0]
+    for a in range(n):
+        v = values[a]
+        below = 0
+        at_or_below = 0
+        for b in range(n):
+            below += values[b] < v
+            at_or_below += values[b] <= v
+        if below <= kth < at_or_below:
+            return v
+    return values[0]  # unreachable for 0 <= kth < n
 
 
 @numba.njit(cache=True)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sim.neighbors import DENSE_MAX_AGENTS, select_neighbours
-from sim.neighbour_finder import NeighbourFinder, _kth_smallest, nearest_others
+from sim.neighbour_finder import NeighbourFinder, _kth_by_rank, _kth_smallest, nearest_others
 
 
 def brute_force(pos, r, max_neig, inclusive=False):
@@ -124,12 +124,13 @@ def test_grid_nearest_others_match_brute_force(n, m, guess):
     np.testing.assert_array_equal(far_sub, want_far[sub])
 
 
-def test_kth_smallest_is_the_sorted_element():
+def test_kth_smallest_and_kth_by_rank_are_the_sorted_element():
     rng = np.random.default_rng(0)
     for _ in range(500):
         values = rng.integers(0, 5, rng.integers(1, 30)).astype(float)
         kth = int(rng.integers(0, len(values)))
         assert _kth_smallest(values.copy(), kth) == np.sort(values)[kth]
+        assert _kth_by_rank(values, kth) == np.sort(values)[kth]  # many ties: small integers
 
 
 def assert_same_sets(got, want):
