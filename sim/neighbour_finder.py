@@ -384,10 +384,9 @@ def _nearest_row(
                     dy = pos[j, 1] - yi
                     dz = pos[j, 2] - zi
                     d = dx * dx + dy * dy + dz * dz
-                    if (d <= reach_sq or whole) and j != i:
-                        buf_d[found] = d
-                        buf_j[found] = j
-                        found += 1
+                    buf_d[found] = d  # kept only if found moves on (no branch)
+                    buf_j[found] = j
+                    found += ((d <= reach_sq) | whole) & (j != i)
         if found > m:
             break
         reach *= 1.4
