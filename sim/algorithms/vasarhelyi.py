@@ -163,14 +163,11 @@ def velocity_command(
                 uy = vyi - vel[j, 1]
                 uz = vzi - vel[j, 2]
                 v_ij = math.sqrt(ux * ux + uy * uy + uz * uz)
-                if v_ij <= v_fric:  # limit >= v_fric: no friction (skips the braking curve)
-                    continue
                 limit = max(braking_curve(d - r0_fric, a_fric, p_fric), v_fric)
-                if v_ij > limit:
-                    g = friction_sign * c_fric * (v_ij - limit) / v_ij
-                    ox += g * ux
-                    oy += g * uy
-                    oz += g * uz
+                g = friction_sign * c_fric * (v_ij - limit) / v_ij if v_ij > limit else 0.0
+                ox += g * ux
+                oy += g * uy
+                oz += g * uz
             out[i, 0] = ox
             out[i, 1] = oy
             out[i, 2] = oz
