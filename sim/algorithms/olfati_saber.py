@@ -59,19 +59,35 @@ class OlfatiSaberParams(FrozenModel):
 
 
 @numba.njit(cache=True)
+def sigmoid_offset(a: float, b: float) -> float:
+    """c = (b - a)/(2 sqrt(a b)) of spec §7.1, the shift that puts psi's zero at d_ref [m]."""
+    return (b - a) / (2.0 * math.sqrt(a * b))
+
+
+@numba.njit(cache=True)
 def psi(z: float, a: float, b: float, d_ref: float) -> float:
     """Potential psi(z) of spec §7.1 [m²/s²]; psi(d_ref) = 0."""
-    c = (b - a) / (2.0 * math.sqrt(a * b))
+    return _psi(z, a, b, d_ref, sigmoid_offset(a, b))
+
+
+@numba.njit(cache=True)
+def psi_prime(z: float, a: float, b: float, d_ref: float) -> float:
+    """Action function psi'(z) of spec §7.1 [m/s²]: 0 at d_ref, -> a far, -> -b near."""
+    return _psi_prime(z, a, b, d_ref, sigmoid_offset(a, b))
+
+
+@numba.njit(cache=True, inline="always")
+def _psi(z: float, a: float, b: float, d_ref: float, c: float) -> float:
+    """psi(z) given c = sigmoid_offset(a, b)."""
     s = z - d_ref + c
     return 0.5 * (
         (a + b) * (math.sqrt(1.0 + s * s) - math.sqrt(1.0 + c * c)) + (a - b) * (z - d_ref)
     )
 
 
-@numba.njit(cache=True)
-def psi_prime(z: float, a: float, b: float, d_ref: float) -> float:
-    """Action function psi'(z) of spec §7.1 [m/s²]: 0 at d_ref, -> a far, -> -b near."""
-    c = (b - a) / (2.0 * math.sqrt(a * b))
+@numba.njit(cache=True, inline="always")
+def _psi_prime(z: float, a: float, b: float, d_ref: float, c: float) -> float:
+    """psi'(z) given c = sigmoid_offset(a, b)."""
     s = z - d_ref + c
     return 0.5 * ((a + b) * s / math.sqrt(1.0 + s * s) + (a - b))
 
@@ -108,14 +124,22 @@ def pair_gain(
     Where the bump is flat (z/r <= delta: rho = 1, rho' = 0; z/r >= 1: both 0) the product
     with psi, which is finite, is skipped: same value, a third of the cost.
     """
+    return _pair_gain(z, a, b, d_ref, r, delta, k, sigmoid_offset(a, b))
+
+
+@numba.njit(cache=True, inline="always")
+def _pair_gain(
+    z: float, a: float, b: float, d_ref: float, r: float, delta: float, k: float, c: float
+) -> float:
+    """phi(z) given c = sigmoid_offset(a, b) (the kernel computes c once per step)."""
     s = z / r
     if s <= delta:
-        return psi_prime(z, a, b, d_ref)
+        return _psi_prime(z, a, b, d_ref, c)
     if s >= 1.0:
         return 0.0
-    return bump_slope(s, delta, k) * psi(z, a, b, d_ref) / r + bump(s, delta, k) * psi_prime(
-        z, a, b, d_ref
-    )
+    return bump_slope(s, delta, k) * _psi(z, a, b, d_ref, c) / r + bump(
+        s, delta, k
+    ) * _psi_prime(z, a, b, d_ref, c)
 
 
 @numba.njit(cache=True)
@@ -227,6 +251,7 @@ def velocity_command(
         arena[2, 0] = -arena_ned[2, 1]
         arena[2, 1] = -arena_ned[2, 0]
     noisy = noise.shape[0] > 0
+    offset = sigmoid_offset(a, b)
     cmd = np.empty((n, 3))
     out = np.zeros((n, 3))  # the acceleration, (north, east, up)
     for i in numba.prange(n):
@@ -241,7 +266,7 @@ def velocity_command(
             dy = pos[j, 1] - yi
             dz = pos[j, 2] - zi
             d = nbr_dist[i, m]
-            g = pair_gain(d, a, b, d_ref, r, delta, k) / d
+            g = _pair_gain(d, a, b, d_ref, r, delta, k, offset) / d
             ox += g * dx
             oy += g * dy
             oz += g * dz
