@@ -484,12 +484,14 @@ def _grid_shape(
     pos: npt.NDArray[np.float64], cell: float, max_cells: int
 ) -> tuple[npt.NDArray[np.float64], float, npt.NDArray[np.int64]]:
     """Lower corner, cell size (``cell`` or larger, for at most ``max_cells`` cells) and
-    cells per axis of a uniform grid over ``pos`` (N, 3)."""
-    lo = np.empty(3)
-    extent = np.empty(3)
-    for q in range(3):
-        lo[q] = pos[:, q].min()
-        extent[q] = pos[:, q].max() - lo[q]
+    cells per axis of a uniform grid over ``pos`` (N, 3), N >= 1."""
+    lo = pos[0].copy()
+    hi = pos[0].copy()
+    for j in range(1, pos.shape[0]):  # one pass over the rows (column views are slower)
+        for q in range(3):
+            lo[q] = min(lo[q], pos[j, q])
+            hi[q] = max(hi[q], pos[j, q])
+    extent = hi - lo
     cell = max(cell, 1e-9 * max(extent.max(), 1.0))
     while True:
         total = 1.0
