@@ -179,7 +179,6 @@ class NeighbourFinder:
             self._drift,
             self._drift_at_select,
             self._margin,
-            self._spread,
             previous_count,
             self._idx,
             self._count,
@@ -202,7 +201,6 @@ class NeighbourFinder:
         self._drift_at_select = np.zeros(n)
         self._cand = np.zeros((n, self._m), np.int64)
         self._far = np.zeros(n)
-        self._spread = np.zeros(n)  # farthest candidate's distance at the row's last check
         self._lim = np.zeros(n)
         self._rate = np.zeros(n)  # last step's decrease of lim
         self._reach = 0.0
@@ -223,11 +221,30 @@ class NeighbourFinder:
             rows = self._all_rows
             guess = _typical_spacing(pos) * ((m + 1) / (4.0 * np.pi / 3.0)) ** (1.0 / 3.0)
         else:  # where the farthest candidate is now: the (m + 1)-th nearest is about there
-            guess = 1.05 * self._spread[rows]
+            guess = 1.05 * _farthest_candidates(pos, self._cand, rows)
         self._cand[rows], self._far[rows] = nearest_others(pos, rows, m, guess)
         self._lim[rows] = self._far[rows]
         finite = self._far[np.isfinite(self._far)]
         self._reach = _order_statistic(finite, LOCAL_PERCENTILE / 100.0) if finite.size else 0.0
+
+
+@numba.njit(cache=True)
+def _farthest_candidates(
+    pos: npt.NDArray[np.float64], cand: npt.NDArray[np.int64], rows: npt.NDArray[np.int64]
+) -> npt.NDArray[np.float64]:
+    """(len(rows),) distance from each of ``rows`` to its farthest candidate now [m]."""
+    out = np.empty(rows.shape[0])
+    for t in range(rows.shape[0]):
+        i = rows[t]
+        widest = 0.0
+        for q in range(cand.shape[1]):
+            j = cand[i, q]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            dz = pos[j, 2] - pos[i, 2]
+            widest = max(widest, dx * dx + dy * dy + dz * dz)
+        out[t] = np.sqrt(widest)
+    return out
 
 
 def _order_statistic(values: npt.NDArray[np.float64], fraction: float) -> float:
@@ -607,7 +624,6 @@ def _update_rows(
     drift: float,
     drift_at_select: npt.NDArray[np.float64],
     margin: npt.NDArray[np.float64],
-    spread: npt.NDArray[np.float64],
     previous_count: npt.NDArray[np.int64],
     idx: npt.NDArray[np.int64],
     count: npt.NDArray[np.int64],
@@ -621,9 +637,8 @@ def _update_rows(
     ``inf``). Any other row is selected anew from its candidates: the k nearest with
     0 < d < radius, ties by index; its new margin is stored, and its slack returned: > 0 when
     no non-candidate can be a member (the selection is then exact), <= 0 when the candidate
-    list must be renewed. A checked row also stores in ``spread`` its farthest candidate's
-    distance (where a renewal's search starts). Rows are independent; chunks of them run in
-    parallel (sim.parallel).
+    list must be renewed. Rows are independent; chunks of them run in parallel
+    (sim.parallel).
 
     A selected row keeps its members first in its candidate list, in set order
     (``cand[i, :count[i]]`` is the set), so that a check reads the members'
@@ -642,7 +657,7 @@ def _update_rows(
         start, stop = chunk_range(n_rows, chunks, chunk)
         for t in range(start, stop):
             slack[t] = _update_row(
-                rows[t], pos, cand, lims, k, radius, drift, drift_at_select, margin, spread,
+                rows[t], pos, cand, lims, k, radius, drift, drift_at_select, margin,
                 previous_count, idx, count, dist, best_d, best_q, sq, row,
             )  # fmt: skip
     return slack
@@ -659,7 +674,6 @@ def _update_row(
     drift: float,
     drift_at_select: npt.NDArray[np.float64],
     margin: npt.NDArray[np.float64],
-    spread: npt.NDArray[np.float64],
     previous_count: npt.NDArray[np.int64],
     idx: npt.NDArray[np.int64],
     count: npt.NDArray[np.int64],
@@ -687,15 +701,12 @@ def _update_row(
         _write_set(i, cand, sq, c, idx, dist, count)
         return np.inf
     lim = lims[i]  # no non-candidate is closer
-    widest = 0.0
     for q in range(m):
         j = cand[i, q]
         dx = pos[j, 0] - xi
         dy = pos[j, 1] - yi
         dz = pos[j, 2] - zi
         sq[q] = dx * dx + dy * dy + dz * dz
-        widest = max(widest, sq[q])
-    spread[i] = np.sqrt(widest)
     radius_sq = radius * radius
     # 1. is the current set (the first c candidates) still the k nearest within radius? It
     # is iff no other candidate is as close as its farthest member (c = k) or within radius
