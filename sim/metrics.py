@@ -651,6 +651,7 @@ def sample_metrics(
     neighbourhood: Neighbourhood = "fixed",
     lambda2_state: Lambda2Cache | None = None,
     neighbours: Neighbours | None = None,
+    nearest_and_close: tuple[FloatArray, int] | None = None,
 ) -> dict[str, float]:
     """Every metric of ``METRIC_NAMES`` for one snapshot (definitions in the module docstring).
 
@@ -670,6 +671,9 @@ def sample_metrics(
         neighbours: the algorithms' neighbour sets (d < r, cap max_neig) at ``pos`` if known,
             to save selecting the metric graph where they are the same (the values do not
             change, up to the summation order of the neighbour distances).
+        nearest_and_close: (each agent's nearest-agent distance (N,), the number of pairs
+            closer than 2 r_coll) at ``pos`` if known exactly (``NeighbourFinder.
+            nearest_and_close``), to save the k-d tree that finds them otherwise.
 
     Returns:
         {name: value} in the order of ``METRIC_NAMES``.
@@ -683,12 +687,17 @@ def sample_metrics(
     else:
         lam2 = algebraic_connectivity(adj, lambda2_state, n_components=n_c)
         connectivity = lam2 / n
-    tree = cKDTree(pos)
-    n_ag = agent_collisions(pos, r_coll, tree=tree)
+    if nearest_and_close is None:
+        tree = cKDTree(pos)
+        nearest = nearest_neighbour_distances(pos, tree=tree)
+        n_ag = agent_collisions(pos, r_coll, tree=tree)
+    else:
+        nearest, n_ag = nearest_and_close
+        nearest = nearest if n > 1 else np.zeros(0)
     surface = surface_distances(world, pos)
     n_obs = obstacle_collisions(surface, r_coll)
     nbr = _min_mean_max(directed.data)
-    nn = _min_mean_max(nearest_neighbour_distances(pos, tree=tree))
+    nn = _min_mean_max(nearest)
     speed = _min_mean_max(np.linalg.norm(vel, axis=1))
     acc = _min_mean_max(np.linalg.norm(accel, axis=1))
     values = {

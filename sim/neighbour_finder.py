@@ -95,6 +95,7 @@ class NeighbourFinder:
         self.fallbacks = 0
         self.renew_seconds = 0.0
         self._last: tuple[npt.NDArray[np.float64], Neighbours] | None = None
+        self._exact_at: npt.NDArray[np.float64] | None = None  # positions the lists cover
 
     def set_rule(self, r: float | None, max_neig: int | None) -> None:
         """Change the rule (a live parameter change); everything is selected anew."""
@@ -102,10 +103,12 @@ class NeighbourFinder:
             self.r, self.max_neig = r, max_neig
             self._n = -1
             self._last = None
+            self._exact_at = None
 
     def advance(self, old_pos: npt.NDArray[np.float64], new_pos: npt.NDArray[np.float64]) -> None:
         """Account for one step that moved the agents from ``old_pos`` to ``new_pos`` (N, 3)."""
         self._last = None
+        self._exact_at = None
         if len(old_pos) == 0:
             return
         old_pos = np.ascontiguousarray(old_pos, dtype=np.float64)
@@ -130,11 +133,31 @@ class NeighbourFinder:
         """
         if self._last is not None and self._last[0] is pos:
             return self._last[1]
+        self._exact_at = None
         nbrs = self._compute(pos)
         self._last = (pos, nbrs)
         return nbrs
 
+    def nearest_and_close(
+        self, pos: npt.NDArray[np.float64], threshold: float
+    ) -> tuple[npt.NDArray[np.float64], int] | None:
+        """Each agent's distance to its nearest other agent [m] (coincident ones count, at 0)
+        and the number of unordered pairs closer than ``threshold`` [m], over all agents, at
+        ``pos`` (the array of the last call), exactly; None when the candidate lists cannot
+        vouch for them (then search, e.g. with a k-d tree).
+
+        Every agent outside a row's list is at least ``lim`` away: the nearest candidate is
+        the nearest agent when it is within ``lim``, and with ``threshold`` <= every ``lim``
+        each close pair is in both rows' lists.
+        """
+        if self._exact_at is not pos:
+            return None
+        pos = np.ascontiguousarray(pos, dtype=np.float64)
+        nearest, pairs, exact = _nearest_and_close(pos, self._cand, self._lim, threshold)
+        return (nearest, pairs) if exact else None
+
     def _compute(self, pos: npt.NDArray[np.float64]) -> Neighbours:
+        given = pos
         n = pos.shape[0]
         if self.max_neig is None or n <= 1 or min(self.max_neig, n - 1) <= 0:
             return select_neighbours(pos, self.r, self.max_neig)
@@ -160,6 +183,7 @@ class NeighbourFinder:
                 self.fallbacks += 1  # e.g. many coincident agents: the reference, this once
                 self._margin[:] = -1.0
                 return select_neighbours(pos, self.r, self.max_neig)
+        self._exact_at = given
         return Neighbours(self._idx, self._dist, self._count)
 
     def _update(
@@ -226,6 +250,35 @@ class NeighbourFinder:
         self._lim[rows] = self._far[rows]
         finite = self._far[np.isfinite(self._far)]
         self._reach = _order_statistic(finite, LOCAL_PERCENTILE / 100.0) if finite.size else 0.0
+
+
+@numba.njit(cache=True)
+def _nearest_and_close(
+    pos: npt.NDArray[np.float64],
+    cand: npt.NDArray[np.int64],
+    lim: npt.NDArray[np.float64],
+    threshold: float,
+) -> tuple[npt.NDArray[np.float64], int, bool]:
+    """(nearest (N,), close pairs, exact) of ``NeighbourFinder.nearest_and_close``."""
+    n, m = cand.shape
+    nearest = np.empty(n)
+    pairs = 0
+    for i in range(n):
+        if not threshold <= lim[i]:
+            return nearest, 0, False
+        best = np.inf
+        for q in range(m):
+            j = cand[i, q]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            dz = pos[j, 2] - pos[i, 2]
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            best = min(best, d)
+            pairs += (d < threshold) & (i < j)  # each close pair is in both lists
+        if not best <= lim[i]:
+            return nearest, 0, False
+        nearest[i] = best
+    return nearest, pairs, True
 
 
 @numba.njit(cache=True)

@@ -188,3 +188,29 @@ def test_finder_with_fewer_agents_than_the_cap(n):
         new = pos + rng.normal(0, 0.2, pos.shape)
         finder.advance(pos, new)
         pos = new
+
+
+def test_nearest_and_close_match_a_kd_tree_when_the_finder_vouches():
+    from sim.metrics import agent_collisions, nearest_neighbour_distances
+
+    rng = np.random.default_rng(11)
+    n = 400
+    pos = rng.uniform(0, 10, (n, 3))
+    pos[3] = pos[4]  # a coincident pair: nearest distance 0, and a close pair
+    finder = NeighbourFinder(150.0, 10)
+    vouched = 0
+    for _ in range(60):
+        finder(pos)
+        got = finder.nearest_and_close(pos, 1.0)
+        if got is not None:
+            vouched += 1
+            nearest, pairs = got
+            np.testing.assert_array_equal(nearest, nearest_neighbour_distances(pos))
+            assert pairs == agent_collisions(pos, 0.5)  # 2 r_coll = 1 m
+        assert finder.nearest_and_close(pos.copy(), 1.0) is None  # other positions: no answer
+        assert finder.nearest_and_close(pos, 1e9) is None  # beyond the lists: cannot vouch
+        new = pos + 0.01 * rng.normal(0, 3, pos.shape)
+        finder.advance(pos, new)
+        assert finder.nearest_and_close(new, 1.0) is None  # moved, not selected yet
+        pos = new
+    assert vouched > 50
