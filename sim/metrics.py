@@ -216,15 +216,10 @@ def neighbour_order(vel: FloatArray, directed: sp.csr_array) -> float:
     Returns:
         φ in [−1, 1]; NaN when no agent is left.
     """
-    n = vel.shape[0]
     unit, moving = _unit(vel)
-    rows = np.repeat(np.arange(n), np.diff(directed.indptr))
-    cols = directed.indices
-    valid = moving[rows] & moving[cols]
-    cosine = np.einsum("ij,ij->i", unit[rows], unit[cols])
-    sums = np.bincount(rows, weights=np.where(valid, cosine, 0.0), minlength=n)
-    counts = np.bincount(rows, weights=valid, minlength=n)
-    degree = np.diff(directed.indptr)
+    graph = sp.csr_array(directed)
+    sums, counts = _cosine_sums(graph.indptr, graph.indices, unit, moving)
+    degree = np.diff(graph.indptr)
     per_agent = np.where(degree == 0, 1.0, sums / np.where(counts > 0, counts, 1.0))
     kept = (degree == 0) | (counts > 0)
     if not kept.any():
@@ -250,6 +245,28 @@ def _sets_fixed(
         if full and bool(np.all(strict.dist[:, k - 1] < radius)):
             return strict
     return select_neighbours(pos, r, max_neig, inclusive=True)
+
+
+@numba.njit(cache=True)
+def _cosine_sums(
+    indptr: npt.NDArray[np.int32 | np.int64],
+    indices: npt.NDArray[np.int32 | np.int64],
+    unit: FloatArray,
+    moving: npt.NDArray[np.bool_],
+) -> tuple[FloatArray, FloatArray]:
+    """Per row j of the CSR graph: the sum of v̂j·v̂i over its columns i with both agents
+    moving, and how many such columns, (N,) each."""
+    n = indptr.shape[0] - 1
+    sums = np.zeros(n)
+    counts = np.zeros(n)
+    for j in range(n):
+        for p in range(indptr[j], indptr[j + 1]):
+            i = indices[p]
+            if moving[j] and moving[i]:
+                cosine = unit[j, 0] * unit[i, 0] + unit[j, 1] * unit[i, 1]
+                sums[j] += cosine + unit[j, 2] * unit[i, 2]
+                counts[j] += 1.0
+    return sums, counts
 
 
 def _pairs_swarmlab(
