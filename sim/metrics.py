@@ -365,15 +365,73 @@ def directed_metric_graph(
 
 
 def undirected(directed: sp.csr_array) -> sp.csr_array:
-    """Unweighted undirected adjacency A or Aᵀ of a directed graph (spec §16.4), 0/1 entries."""
+    """Unweighted undirected adjacency A or Aᵀ of a directed graph (spec §16.4), 0/1 entries,
+    in canonical CSR form (each row's columns sorted, once each)."""
     n = directed.shape[0]
-    rows = np.repeat(np.arange(n), np.diff(directed.indptr))
-    cols = directed.indices
-    both_rows = np.concatenate([rows, cols])
-    both_cols = np.concatenate([cols, rows])
-    adj = sp.csr_array((np.ones(both_rows.size), (both_rows, both_cols)), shape=(n, n))
-    adj.data[:] = 1.0  # mutual pairs were summed to 2
-    return adj
+    graph = sp.csr_array(directed)
+    indptr, indices = _symmetric_pattern(
+        graph.indptr.astype(np.int64), graph.indices.astype(np.int64), n
+    )
+    return sp.csr_array((np.ones(indices.size), indices, indptr), shape=(n, n))
+
+
+@numba.njit(cache=True)
+def _symmetric_pattern(
+    indptr: npt.NDArray[np.int64], indices: npt.NDArray[np.int64], n: int
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """CSR pattern (indptr, indices) of A or Aᵀ for the CSR pattern of A (n, n): each row's
+    columns sorted and unique. Linear: B = the entries of A and of Aᵀ (with repeats) is
+    symmetric, so its transpose, built row after row, is B with every row sorted; repeats are
+    then adjacent."""
+    both_ptr = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        for p in range(indptr[i], indptr[i + 1]):
+            both_ptr[i + 1] += 1
+            both_ptr[indices[p] + 1] += 1
+    for i in range(n):
+        both_ptr[i + 1] += both_ptr[i]
+    both = np.empty(both_ptr[n], np.int64)
+    fill = both_ptr[:-1].copy()
+    for i in range(n):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            both[fill[i]] = j
+            fill[i] += 1
+            both[fill[j]] = i
+            fill[j] += 1
+    sorted_ptr, sorted_idx = _transpose(both_ptr, both, n)
+    out_ptr = np.zeros(n + 1, np.int64)
+    out = np.empty(sorted_idx.size, np.int64)
+    kept = 0
+    for i in range(n):
+        previous = -1
+        for q in range(sorted_ptr[i], sorted_ptr[i + 1]):
+            value = sorted_idx[q]
+            out[kept] = value
+            kept += value != previous  # a repeat is overwritten by the next value
+            previous = value
+        out_ptr[i + 1] = kept
+    return out_ptr, out[:kept].copy()
+
+
+@numba.njit(cache=True)
+def _transpose(
+    indptr: npt.NDArray[np.int64], indices: npt.NDArray[np.int64], n: int
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """CSR pattern of Aᵀ for the CSR pattern of A (n, n), each row's columns in order."""
+    t_ptr = np.zeros(n + 1, np.int64)
+    for p in range(indptr[n]):
+        t_ptr[indices[p] + 1] += 1
+    for i in range(n):
+        t_ptr[i + 1] += t_ptr[i]
+    fill = t_ptr[:-1].copy()
+    t_idx = np.empty(indptr[n], np.int64)
+    for i in range(n):  # rows in order: each row of Aᵀ is filled in increasing i
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            t_idx[fill[j]] = i
+            fill[j] += 1
+    return t_ptr, t_idx
 
 
 def metric_graph(

@@ -22,6 +22,7 @@ from sim.metrics import (
     neighbour_order,
     order_parameter,
     sample_metrics,
+    undirected,
     union_and_components,
 )
 from sim.world import World
@@ -392,3 +393,14 @@ def test_sample_metrics_reuse_the_algorithms_sets_exactly(r: float | None, nn: i
         )
         for name in METRIC_NAMES:
             assert reused[name] == pytest.approx(plain[name], rel=1e-12, nan_ok=True), name
+
+
+def test_undirected_is_a_or_a_transposed_in_canonical_form():
+    rng = np.random.default_rng(2)
+    n = 60
+    dense = (rng.random((n, n)) < 0.08) & ~np.eye(n, dtype=bool)
+    dense[5, 7] = dense[7, 5] = True  # a mutual pair: one entry each way
+    adj = undirected(sp.csr_array(dense * rng.uniform(1, 2, (n, n))))
+    np.testing.assert_array_equal(adj.toarray(), (dense | dense.T).astype(float))
+    assert adj.has_canonical_format
+    assert undirected(sp.csr_array((n, n))).nnz == 0
