@@ -570,14 +570,15 @@ def _lobpcg_lambda2(
     ρ is returned as the Rayleigh quotient of x, like the LU path.
     """
     n = graph.shape[0]
-    lap = (sp.diags_array(degree) - graph).tocsr()
+    lap_parts = _laplacian_csr(graph.indptr.astype(np.int64), graph.indices.astype(np.int64),
+                               graph.data, degree)  # fmt: skip
+    lap = sp.csr_array(lap_parts[::-1], shape=(n, n))
     agg = _aggregates(graph.indptr, graph.indices.astype(np.int64), n)
     n_coarse = int(agg.max()) + 1
     if n_coarse < LOBPCG_BLOCK + 2 or n_coarse > min(n // 4, LOBPCG_COARSE_MAX):
         return None
-    prolong = sp.csr_array((np.ones(n), (np.arange(n), agg)), shape=(n, n_coarse))
     sigma = 1e-3 * float(degree.mean())
-    coarse = (prolong.T @ (lap @ prolong)).toarray()
+    coarse = _coarse_matrix(*lap_parts, agg, n_coarse)  # Pᵀ L P
     coarse[np.diag_indices(n_coarse)] += sigma * np.bincount(agg, minlength=n_coarse)
     try:
         factor = np.linalg.cholesky(coarse)
@@ -617,6 +618,58 @@ def _lobpcg_lambda2(
             return rho
         tol = min(tol, residual) / 10.0
     return None
+
+
+@numba.njit(cache=True)
+def _laplacian_csr(
+    indptr: npt.NDArray[np.int64],
+    indices: npt.NDArray[np.int64],
+    data: FloatArray,
+    degree: FloatArray,
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], FloatArray]:
+    """CSR arrays (indptr, indices, data) of L = diag(degree) − A for the CSR adjacency A (no
+    diagonal): each row is A's, negated, with the degree merged in before the first column
+    above it, so that canonical rows (sorted, as ``undirected`` makes them) stay sorted."""
+    n = indptr.shape[0] - 1
+    out_ptr = np.empty(n + 1, np.int64)
+    out_idx = np.empty(indptr[n] + n, np.int64)
+    out_data = np.empty(indptr[n] + n)
+    t = 0
+    out_ptr[0] = 0
+    for i in range(n):
+        placed = False
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            if not placed and j > i:
+                out_idx[t] = i
+                out_data[t] = degree[i]
+                t += 1
+                placed = True
+            out_idx[t] = j
+            out_data[t] = -data[p]
+            t += 1
+        if not placed:
+            out_idx[t] = i
+            out_data[t] = degree[i]
+            t += 1
+        out_ptr[i + 1] = t
+    return out_ptr, out_idx, out_data
+
+
+@numba.njit(cache=True)
+def _coarse_matrix(
+    indptr: npt.NDArray[np.int64],
+    indices: npt.NDArray[np.int64],
+    data: FloatArray,
+    agg: npt.NDArray[np.int64],
+    n_coarse: int,
+) -> FloatArray:
+    """(n_coarse, n_coarse) Pᵀ L P for the CSR matrix L and the aggregate indicator P."""
+    coarse = np.zeros((n_coarse, n_coarse))
+    for i in range(indptr.shape[0] - 1):
+        for p in range(indptr[i], indptr[i + 1]):
+            coarse[agg[i], agg[indices[p]]] += data[p]
+    return coarse
 
 
 @numba.njit(cache=True)
