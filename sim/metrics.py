@@ -570,15 +570,17 @@ def _lobpcg_lambda2(
     ρ is returned as the Rayleigh quotient of x, like the LU path.
     """
     n = graph.shape[0]
-    lap_parts = _laplacian_csr(graph.indptr.astype(np.int64), graph.indices.astype(np.int64),
-                               graph.data, degree)  # fmt: skip
-    lap = sp.csr_array(lap_parts[::-1], shape=(n, n))
-    agg = _aggregates(graph.indptr, graph.indices.astype(np.int64), n)
+    indices = graph.indices.astype(np.int64)
+    lap_ptr, lap_idx, lap_data = _laplacian_csr(
+        graph.indptr.astype(np.int64), indices, graph.data, degree
+    )
+    lap = sp.csr_array((lap_data, lap_idx, lap_ptr), shape=(n, n))
+    agg = _aggregates(graph.indptr, indices, n)
     n_coarse = int(agg.max()) + 1
     if n_coarse < LOBPCG_BLOCK + 2 or n_coarse > min(n // 4, LOBPCG_COARSE_MAX):
         return None
     sigma = 1e-3 * float(degree.mean())
-    coarse = _coarse_matrix(*lap_parts, agg, n_coarse)  # Pᵀ L P
+    coarse = _coarse_matrix(lap_ptr, lap_idx, lap_data, agg, n_coarse)  # Pᵀ L P
     coarse[np.diag_indices(n_coarse)] += sigma * np.bincount(agg, minlength=n_coarse)
     try:
         factor = np.linalg.cholesky(coarse)
