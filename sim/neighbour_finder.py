@@ -248,8 +248,7 @@ class NeighbourFinder:
             guess = 1.05 * _farthest_candidates(pos, self._cand, rows)
         self._cand[rows], self._far[rows] = nearest_others(pos, rows, m, guess)
         self._lim[rows] = self._far[rows]
-        finite = self._far[np.isfinite(self._far)]
-        self._reach = _order_statistic(finite, LOCAL_PERCENTILE / 100.0) if finite.size else 0.0
+        self._reach = _finite_order_statistic(self._far, LOCAL_PERCENTILE / 100.0)
 
 
 @numba.njit(cache=True)
@@ -300,11 +299,14 @@ def _farthest_candidates(
     return out
 
 
-def _order_statistic(values: npt.NDArray[np.float64], fraction: float) -> float:
-    """The element of rank ``fraction`` (0 to 1) of ``values`` (non-empty): a cheap percentile
-    without interpolation (partition, not sort)."""
-    rank = int(fraction * (values.size - 1))
-    return float(np.partition(values, rank)[rank])
+@numba.njit(cache=True)
+def _finite_order_statistic(values: npt.NDArray[np.float64], fraction: float) -> float:
+    """The element of rank ``fraction`` (0 to 1) of the finite ``values``, 0 if there are none:
+    a cheap percentile without interpolation (quickselect, not sort)."""
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return 0.0
+    return _kth_smallest(finite, int(fraction * (finite.size - 1)))
 
 
 def _typical_spacing(pos: npt.NDArray[np.float64]) -> float:
@@ -349,10 +351,7 @@ def nearest_others(
             (sets the cell size and the first R; any positive values give the same result).
     """
     guesses = np.broadcast_to(np.asarray(guess, dtype=np.float64), rows.shape)
-    guesses = np.where(np.isfinite(guesses) & (guesses > 0), guesses, 1.0)
-    cell = GRID_CELL * _order_statistic(guesses, 0.5)
-    lo, cell, dims = _grid_shape(pos, cell, GRID_MAX_CELLS_PER_AGENT * pos.shape[0])
-    return _grid_nearest(pos, rows, m, lo, cell, dims, np.ascontiguousarray(guesses))
+    return _grid_nearest(pos, rows, m, np.ascontiguousarray(guesses))
 
 
 @numba.njit(cache=True, parallel=PARALLEL)
@@ -360,12 +359,18 @@ def _grid_nearest(
     pos: npt.NDArray[np.float64],
     rows: npt.NDArray[np.int64],
     m: int,
-    lo: npt.NDArray[np.float64],
-    cell: float,
-    dims: npt.NDArray[np.int64],
-    guess: npt.NDArray[np.float64],
+    guesses: npt.NDArray[np.float64],
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """``nearest_others`` for (len(rows),) ``guesses``: invalid ones (not finite, not > 0)
+    become 1 m; cells of ``GRID_CELL`` times the median guess (or larger, for at most
+    ``GRID_MAX_CELLS_PER_AGENT`` cells per agent)."""
     n = pos.shape[0]
+    guess = np.empty(rows.shape[0])
+    for t in range(rows.shape[0]):
+        g = guesses[t]
+        guess[t] = g if np.isfinite(g) and g > 0.0 else 1.0
+    median = _kth_smallest(guess.copy(), (rows.shape[0] - 1) // 2)
+    lo, cell, dims = _grid_shape(pos, GRID_CELL * median, GRID_MAX_CELLS_PER_AGENT * n)
     start, order = _cell_list(pos, lo, cell, dims)
     out_idx = np.empty((rows.shape[0], m), np.int64)
     out_far = np.empty(rows.shape[0])
