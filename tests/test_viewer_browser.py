@@ -110,7 +110,8 @@ def test_a_stored_run_replays(page_and_viewer, tmp_path):
     assert viewer.replay is not None and viewer.replay.pos.shape[1] == 8
     assert wait_for(lambda: viewer.scene.drones.batched_positions.shape[0] == 8)
     start = viewer.replay_time
-    assert wait_for(lambda: viewer.replay_time > start + 0.5)
+    # the replay loops (a few seconds here): on, or wrapped round to its start, it moved
+    assert wait_for(lambda: abs(viewer.replay_time - start) > 0.5)
 
 
 def test_fly_mission_shows_the_drone_and_its_time_advances(page_and_viewer):
@@ -124,7 +125,8 @@ def test_fly_mission_shows_the_drone_and_its_time_advances(page_and_viewer):
     assert wait_for(lambda: viewer.mission is not None, 30)
     page.get_by_text("(RTF", exact=False).wait_for(timeout=TIMEOUT)
     start = viewer.replay_time
-    assert wait_for(lambda: viewer.replay_time > start + 0.5)
+    # the replay loops (a few seconds here): on, or wrapped round to its start, it moved
+    assert wait_for(lambda: abs(viewer.replay_time - start) > 0.5)
     time.sleep(2.0)
     canvas = page.locator("canvas").first
     pixels = iio.imread(canvas.screenshot(), extension=".png")[..., :3].reshape(-1, 3)
