@@ -222,6 +222,8 @@ class Simulation:
         self._finder.advance(state.pos, self.state.pos)
         clock.mark("neighbour bounds")
         if self.state.step % cfg.sim.steps_per_sample == 0:
+            self._finder(self.state.pos)  # the next step's sets, which the sample reads
+            clock.mark("neighbours")
             self._sample()
             clock.mark("metrics")
 
