@@ -278,9 +278,7 @@ class Simulation:
                 neighbourhood=cfg.quirks.metric_neighbourhood,
                 lambda2_state=self._lambda2,
                 neighbours=self._finder(state.pos),  # the next step's sets (the finder keeps them)
-                nearest_and_close=self._finder.nearest_and_close(
-                    state.pos, 2.0 * cfg.swarm.r_coll
-                ),
+                nearest_and_close=self._finder.nearest_and_close(state.pos, 2.0 * cfg.swarm.r_coll),
             )
         self._last_metrics = values
         k = self._n_samples

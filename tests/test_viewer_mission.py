@@ -18,10 +18,13 @@ def fly(view, preset, **changes):
         form.controls[key].handle.value = value
     assert form.overrides == changes
     view.fly_mission(form.config, form.name)
+
     def shown():
         mission = view.mission
-        return mission is not None and mission.name == form.name and (
-            view.mission_scene.shown_key == mission.key
+        return (
+            mission is not None
+            and mission.name == form.name
+            and (view.mission_scene.shown_key == mission.key)
         )
 
     assert wait_for(shown, 30)

@@ -88,9 +88,7 @@ NO_NOISE = np.zeros((0, 3))
 """``noise`` when c_r = 0: an empty (0, 3) array, which the command kernels skip (read only)."""
 
 
-def noise(
-    shape: tuple[int, ...], c_r: float, rng: np.random.Generator
-) -> npt.NDArray[np.float64]:
+def noise(shape: tuple[int, ...], c_r: float, rng: np.random.Generator) -> npt.NDArray[np.float64]:
     """SwarmLab's optional velocity noise: c_r N(0, 1) per component, of ``shape`` (N, 3)
     [m/s], added to the command before the caps; ``NO_NOISE`` if c_r = 0 (no draw)."""
     if c_r <= 0:

@@ -137,9 +137,8 @@ def _pair_gain(
         return _psi_prime(z, a, b, d_ref, c)
     if s >= 1.0:
         return 0.0
-    return bump_slope(s, delta, k) * _psi(z, a, b, d_ref, c) / r + bump(
-        s, delta, k
-    ) * _psi_prime(z, a, b, d_ref, c)
+    slope_term = bump_slope(s, delta, k) * _psi(z, a, b, d_ref, c) / r
+    return slope_term + bump(s, delta, k) * _psi_prime(z, a, b, d_ref, c)
 
 
 @numba.njit(cache=True)

@@ -188,9 +188,7 @@ def velocity_command(
                 shill_vel[0] = v_shill * ex / dc
                 shill_vel[1] = v_shill * ey / dc
                 shill_vel[2] = v_shill * ez / dc
-                _shill(
-                    out, i, vel[i], shill_vel, 3, dc - spheres[s, 3], r0_shill, a_shill, p_shill
-                )
+                _shill(out, i, vel[i], shill_vel, 3, dc - spheres[s, 3], r0_shill, a_shill, p_shill)
             for c in range(cylinders.shape[0]):
                 ex = pos[i, 0] - cylinders[c, 0]
                 ey = pos[i, 1] - cylinders[c, 1]
