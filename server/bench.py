@@ -232,10 +232,20 @@ def machine_description() -> str:
 
 
 def write_bench_csv(rows: list[dict[str, Any]], path: Path, *, machine: str) -> None:
-    """The benchmark rows as CSV, the machine in a leading comment line."""
+    """The benchmark rows as CSV, the machine in a leading comment line; with ``--parts``,
+    one column of seconds per part (``part: law`` ...)."""
+    flat = [_flat_row(row) for row in rows]
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="", encoding="utf-8") as handle:
         handle.write(f"# {machine}\n")
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(handle, fieldnames=list(flat[0]))
         writer.writeheader()
-        writer.writerows(rows)
+        writer.writerows(flat)
+
+
+def _flat_row(row: dict[str, Any]) -> dict[str, Any]:
+    """A JSON row with its ``parts`` (if any) as columns ``part: <name>``."""
+    flat = {key: value for key, value in row.items() if key != "parts"}
+    for name, seconds in row.get("parts", {}).items():
+        flat[f"part: {name}"] = seconds
+    return flat

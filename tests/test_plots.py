@@ -69,6 +69,10 @@ def test_cli_plot_compare_and_bench_plot(records, tmp_path, capsys):
     lines = out.with_suffix(".csv").read_text().splitlines()
     assert lines[0].startswith("# ") and "cores" in lines[0]
     assert lines[1].startswith("algorithm,dynamics,agents") and len(lines) == 6
+    parts = ["bench", "--agents", "2", "--duration", "0.1", "--parts", "--plot", str(out)]
+    assert main(parts) == 0  # the parts as columns of seconds
+    header = out.with_suffix(".csv").read_text().splitlines()[1].split(",")
+    assert "parts" not in header and "part: law" in header and "part: lambda2" in header
 
 
 def test_plot_a_run_of_the_store(records, tmp_path, monkeypatch):
