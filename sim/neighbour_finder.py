@@ -251,6 +251,15 @@ class NeighbourFinder:
         self._reach = _finite_order_statistic(self._far, LOCAL_PERCENTILE / 100.0)
 
 
+@numba.njit(cache=True, inline="always")
+def _squared_distance(pos: npt.NDArray[np.float64], j: int, x: float, y: float, z: float) -> float:
+    """|p_j - (x, y, z)|² [m²], the one expression every distance of the finder comes from."""
+    dx = pos[j, 0] - x
+    dy = pos[j, 1] - y
+    dz = pos[j, 2] - z
+    return dx * dx + dy * dy + dz * dz
+
+
 @numba.njit(cache=True)
 def _nearest_and_close(
     pos: npt.NDArray[np.float64],
@@ -268,10 +277,7 @@ def _nearest_and_close(
         best = np.inf
         for q in range(m):
             j = cand[i, q]
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            dz = pos[j, 2] - pos[i, 2]
-            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            d = np.sqrt(_squared_distance(pos, j, pos[i, 0], pos[i, 1], pos[i, 2]))
             best = min(best, d)
             pairs += (d < threshold) & (i < j)  # each close pair is in both lists
         if not best <= lim[i]:
@@ -290,11 +296,9 @@ def _farthest_candidates(
         i = rows[t]
         widest = 0.0
         for q in range(cand.shape[1]):
-            j = cand[i, q]
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            dz = pos[j, 2] - pos[i, 2]
-            widest = max(widest, dx * dx + dy * dy + dz * dz)
+            widest = max(
+                widest, _squared_distance(pos, cand[i, q], pos[i, 0], pos[i, 1], pos[i, 2])
+            )
         out[t] = np.sqrt(widest)
     return out
 
@@ -455,10 +459,7 @@ def _nearest_row(
                 base = (cx * ny + cy) * nz
                 for s in range(start[base + z0], start[base + z1 + 1]):
                     j = order[s]
-                    dx = pos[j, 0] - xi
-                    dy = pos[j, 1] - yi
-                    dz = pos[j, 2] - zi
-                    d = dx * dx + dy * dy + dz * dz
+                    d = _squared_distance(pos, j, xi, yi, zi)
                     buf_d[found] = d  # kept only if found moves on (no branch)
                     buf_j[found] = j
                     found += ((d <= reach_sq) | whole) & (j != i)
@@ -751,20 +752,12 @@ def _update_row(
     c = previous_count[i]
     if drift - drift_at_select[i] < margin[i]:
         for p in range(c):
-            j = cand[i, p]
-            dx = pos[j, 0] - xi
-            dy = pos[j, 1] - yi
-            dz = pos[j, 2] - zi
-            sq[p] = dx * dx + dy * dy + dz * dz
+            sq[p] = _squared_distance(pos, cand[i, p], xi, yi, zi)
         _write_set(i, cand, sq, c, idx, dist, count)
         return np.inf
     lim = lims[i]  # no non-candidate is closer
     for q in range(m):
-        j = cand[i, q]
-        dx = pos[j, 0] - xi
-        dy = pos[j, 1] - yi
-        dz = pos[j, 2] - zi
-        sq[q] = dx * dx + dy * dy + dz * dz
+        sq[q] = _squared_distance(pos, cand[i, q], xi, yi, zi)
     radius_sq = radius * radius
     # 1. is the current set (the first c candidates) still the k nearest within radius? It
     # is iff no other candidate is as close as its farthest member (c = k) or within radius
