@@ -331,6 +331,10 @@ GRID_CELL = 0.5
 GRID_MAX_CELLS_PER_AGENT = 8
 """Cap on the cells of the uniform grid of ``_grid_nearest`` (the cell size grows to keep it)."""
 
+GRID_ROWS_PER_CHUNK = 8
+"""Fewest rows per parallel chunk of ``_grid_nearest``: a row's search takes about 1 us, so
+even a renewal of a few dozen rows is worth sharing among the threads."""
+
 
 def nearest_others(
     pos: npt.NDArray[np.float64],
@@ -378,7 +382,7 @@ def _grid_nearest(
     start, order = _cell_list(pos, lo, cell, dims)
     out_idx = np.empty((rows.shape[0], m), np.int64)
     out_far = np.empty(rows.shape[0])
-    chunks = n_chunks(rows.shape[0])
+    chunks = n_chunks(rows.shape[0], GRID_ROWS_PER_CHUNK)
     for chunk in numba.prange(chunks):  # rows are independent; one scratch set per chunk
         buf_d = np.empty(n)
         buf_s = np.empty(n)

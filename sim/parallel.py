@@ -76,9 +76,10 @@ def one_blas_thread() -> AbstractContextManager[object]:
 
 
 @numba.njit(cache=True)
-def n_chunks(n: int) -> int:
-    """The chunks a parallel loop over ``n`` agents uses (1 to ``CHUNKS``)."""
-    return min(CHUNKS, max(n // MIN_CHUNK, 1))
+def n_chunks(n: int, min_chunk: int = MIN_CHUNK) -> int:
+    """The chunks a parallel loop over ``n`` agents uses (1 to ``CHUNKS``, each of at least
+    ``min_chunk`` agents when there are several)."""
+    return min(CHUNKS, max(n // min_chunk, 1))
 
 
 @numba.njit(cache=True)

@@ -11,10 +11,12 @@ from sim.config import load_config
 from sim.simulation import Simulation
 
 
-@pytest.mark.parametrize("n", [0, 1, 63, 64, 130, 1000, 1024, 10_007])
-def test_chunks_cover_every_agent_exactly_once(n):
-    chunks = parallel.n_chunks(n)
+@pytest.mark.parametrize("min_chunk", [parallel.MIN_CHUNK, 8])
+@pytest.mark.parametrize("n", [0, 1, 7, 63, 64, 130, 1000, 1024, 10_007])
+def test_chunks_cover_every_agent_exactly_once(n, min_chunk):
+    chunks = parallel.n_chunks(n, min_chunk)
     assert 1 <= chunks <= parallel.CHUNKS
+    assert chunks == 1 or n // chunks >= min_chunk
     covered = np.concatenate(
         [np.arange(*parallel.chunk_range(n, chunks, c)) for c in range(chunks)]
     )
