@@ -8,9 +8,12 @@ columns locked once their residual meets the tolerance. Written as one compiled 
 nodes an iteration is a few sparse products and a 9 x 9 eigenproblem, and interpreted
 overhead was most of scipy's 0.45 ms per iteration.
 
-The preconditioner is two-level additive, T(r) = d ⊙ r + P_a C⁻¹ P_aᵀ r, with d the
-``half_inv_degree`` weights, P_a the indicator of the aggregates ``agg`` and C = F Fᵀ the coarse
-matrix given by its dense lower Cholesky factor F (see ``sim.metrics._lobpcg_lambda2``).
+The preconditioner is a symmetric two-level cycle: a damped Jacobi sweep z = s ⊙ r (s the
+``smoother`` weights, ω/degree), the coarse correction z += P_a C⁻¹ P_aᵀ (r − L z), and a second
+sweep z += s ⊙ (r − L z), with P_a the indicator of the aggregates ``agg`` and C = F Fᵀ the
+coarse matrix given by its dense lower Cholesky factor F (see ``sim.metrics._lobpcg_lambda2``).
+It costs two more sparse products than the additive form s ⊙ r + P_a C⁻¹ P_aᵀ r and needs about
+half the iterations (16 instead of 29 at 1024 agents).
 The result is checked by the caller (residual and gap of the returned vectors); this module
 reports what it found and whether the residuals met the tolerance.
 """
@@ -30,7 +33,7 @@ def laplacian_lobpcg(
     indices: npt.NDArray[np.int32],
     data: Array,
     start: Array,
-    half_inv_degree: Array,
+    smoother: Array,
     agg: npt.NDArray[np.int64],
     coarse_factor: Array,
     tol: float,
@@ -41,7 +44,7 @@ def laplacian_lobpcg(
     Args:
         indptr, indices, data: the (n, n) symmetric Laplacian in CSR form.
         start: (n, b) start block (any basis; it is projected and orthonormalised).
-        half_inv_degree, agg, coarse_factor: the preconditioner (module docstring).
+        smoother, agg, coarse_factor: the preconditioner (module docstring).
         tol: residual 2-norm below which a column is converged.
         maxiter: iterations at most.
 
@@ -74,7 +77,9 @@ def laplacian_lobpcg(
         cols = np.flatnonzero(active)
         if cols.size == 0:
             return values, x, iteration
-        w = _precondition(_columns(residual, cols), half_inv_degree, agg, coarse_factor)
+        w = _precondition(
+            _columns(residual, cols), indptr, indices, data, smoother, agg, coarse_factor
+        )
         _project_out_mean(w)
         _add_into(w, _mul(x, _gram(x, w)), -1.0)  # W ⊥ X: a better conditioned Gram matrix
         if not _orthonormalise(w, np.empty((n, 0))):
@@ -227,9 +232,43 @@ def _project_out_mean(x: Array) -> None:
 
 @numba.njit(cache=True)
 def _precondition(
-    r: Array, half_inv_degree: Array, agg: npt.NDArray[np.int64], factor: Array
+    r: Array,
+    indptr: npt.NDArray[np.int32],
+    indices: npt.NDArray[np.int32],
+    data: Array,
+    smoother: Array,
+    agg: npt.NDArray[np.int64],
+    factor: Array,
 ) -> Array:
-    """T(r) = d ⊙ r + P_a C⁻¹ P_aᵀ r for the (n, m) block ``r`` (module docstring)."""
+    """The two-level cycle of the module docstring applied to the (n, m) block ``r``."""
+    n, m = r.shape
+    z = np.empty((n, m))
+    for i in range(n):
+        for c in range(m):
+            z[i, c] = smoother[i] * r[i, c]
+    _add_into(z, _coarse_solve(_residual(r, indptr, indices, data, z), agg, factor), 1.0)
+    rest = _residual(r, indptr, indices, data, z)
+    for i in range(n):
+        for c in range(m):
+            z[i, c] += smoother[i] * rest[i, c]
+    return z
+
+
+@numba.njit(cache=True)
+def _residual(
+    r: Array, indptr: npt.NDArray[np.int32], indices: npt.NDArray[np.int32], data: Array, z: Array
+) -> Array:
+    """r − L z for the CSR matrix L."""
+    out = _spmm(indptr, indices, data, z)
+    for i in range(out.shape[0]):
+        for c in range(out.shape[1]):
+            out[i, c] = r[i, c] - out[i, c]
+    return out
+
+
+@numba.njit(cache=True)
+def _coarse_solve(r: Array, agg: npt.NDArray[np.int64], factor: Array) -> Array:
+    """P_a C⁻¹ P_aᵀ r for the (n, m) block ``r`` (C = F Fᵀ, F = ``factor``)."""
     n, m = r.shape
     n_coarse = factor.shape[0]
     coarse = np.zeros((n_coarse, m))
@@ -250,7 +289,7 @@ def _precondition(
     out = np.empty((n, m))
     for i in range(n):
         for c in range(m):
-            out[i, c] = half_inv_degree[i] * r[i, c] + coarse[agg[i], c]
+            out[i, c] = coarse[agg[i], c]
     return out
 
 

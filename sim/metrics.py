@@ -126,9 +126,9 @@ LAMBDA2_NCV = 8
 
 LOBPCG_MIN = DENSE_LAMBDA2_MAX + 1
 """From this many agents λ2 comes from preconditioned LOBPCG, with the LU path as the fallback.
-Measured on the bench's graphs (r = 150 m, max_neig = 10), whole solves: at 256 agents 1.6 ms
-against the LU path's 2.0, at 1024 about 4.5 ms against 12 to 14, at 10 000 about 0.08 s
-against 1.15 s."""
+Measured on the bench's graphs (r = 150 m, max_neig = 10), warm-started solves: at 256 agents
+about 1 ms against the LU path's 2.0, at 1024 about 3 ms against 12 to 14, at 10 000 about
+0.04 s against 1.15 s."""
 
 LOBPCG_BLOCK = 3
 """Block size of LOBPCG: λ2 and the next two, so that nearly equal λ2, λ3 converge together."""
@@ -141,6 +141,10 @@ LOBPCG_MAXITER = 200
 
 LOBPCG_ROUNDS = 3
 """Solves of LOBPCG (each from the last block, 10 times tighter) before the LU path."""
+
+LOBPCG_SMOOTHING = 0.8
+"""Damping ω of the Jacobi sweeps of the LOBPCG preconditioner (weights ω/degree; below 1, so
+that each sweep contracts every non-constant vector: the eigenvalues of D⁻¹L lie in [0, 2))."""
 
 LOBPCG_COARSE_MAX = 3000
 """Largest coarse space of the LOBPCG preconditioner (factorised dense; beyond: the LU path)."""
@@ -478,8 +482,8 @@ def algebraic_connectivity(
     vector, so results are reproducible. On random geometric graphs (r = 150 m, max_neig = 10)
     the LU path agrees with the dense solver to 2e-13 relative at N = 1000 and takes about
     12 ms at N = 1024 and 0.5 to 1.1 s at N = 10 000, most of it in the LU factorisation.
-    From ``LOBPCG_MIN`` nodes, preconditioned LOBPCG comes first (about 4.5 ms at N = 1024 and
-    0.08 s at N = 10 000, agreeing with the LU path to about 1e-12 relative; see
+    From ``LOBPCG_MIN`` nodes, preconditioned LOBPCG comes first (about 3 ms at N = 1024 and
+    0.04 s at N = 10 000, agreeing with the LU path to about 1e-12 relative; see
     ``_lobpcg_lambda2``), the LU path only when LOBPCG cannot vouch for its value.
 
     Args:
@@ -552,13 +556,15 @@ def _lobpcg_lambda2(
     LOBPCG minimises the Rayleigh quotient of L over blocks of ``LOBPCG_BLOCK`` vectors kept
     orthogonal to the ones vector (the eigenvector of λ1 = 0), so its smallest Ritz value ρ is
     an upper bound of λ2 that converges to it. The preconditioner only changes the speed, not
-    the limit: two-level additive, M = D⁻¹/2 + P (Pᵀ (L + σI) P)⁻¹ Pᵀ, with P the indicator of
-    aggregates (each node with its unaggregated nodes up to two hops away, in index order) and
-    σ = 1e-3 × mean degree (the small coarse matrix is factorised by dense Cholesky, up to
-    ``LOBPCG_COARSE_MAX`` aggregates); the coarse space holds the smooth vectors, among them
-    the Fiedler vector. The iteration is compiled (:func:`sim.lobpcg.laplacian_lobpcg`). The
-    start block is the previous block from ``cache`` (else its Fiedler vector and fixed
-    pseudo-random vectors), so results are reproducible.
+    the limit: a symmetric two-level cycle (a Jacobi sweep of weights ``LOBPCG_SMOOTHING`` /
+    degree, the coarse correction P (Pᵀ (L + σI) P)⁻¹ Pᵀ of the residual, a second sweep; see
+    :mod:`sim.lobpcg`), with P the indicator of aggregates (each node with its unaggregated
+    nodes up to two hops away, in index order) and σ = 1e-3 × mean degree (the small coarse
+    matrix is factorised by dense Cholesky, up to ``LOBPCG_COARSE_MAX`` aggregates); the
+    coarse space holds the smooth vectors, among them the Fiedler vector. The iteration is
+    compiled (:func:`sim.lobpcg.laplacian_lobpcg`). The start block is the previous block from
+    ``cache`` (else its Fiedler vector and fixed pseudo-random vectors), so results are
+    reproducible.
 
     Accepted when the residual r = Lx - ρx of the unit vector x meets ``LOBPCG_TOL`` and the
     estimate ‖r‖²/gap of ρ - λ2 is below ``LOBPCG_ACCURACY`` relative, with gap = the next
@@ -586,7 +592,7 @@ def _lobpcg_lambda2(
         factor = np.linalg.cholesky(coarse)
     except np.linalg.LinAlgError:
         return None
-    half_inv_degree = 0.5 / degree
+    smoother = LOBPCG_SMOOTHING / degree
     start = np.random.default_rng(0).standard_normal((n, LOBPCG_BLOCK))
     if cache is not None and cache.block is not None and cache.block.shape == start.shape:
         start = cache.block.copy()
@@ -596,7 +602,7 @@ def _lobpcg_lambda2(
     csr = (lap.indptr.astype(np.int32), lap.indices.astype(np.int32), lap.data)
     for _ in range(LOBPCG_ROUNDS):  # later rounds: tighter, from the last block
         ritz, vecs, status = laplacian_lobpcg(
-            *csr, start, half_inv_degree, agg, factor, tol, LOBPCG_MAXITER
+            *csr, start, smoother, agg, factor, tol, LOBPCG_MAXITER
         )
         if status == -2:
             return None
