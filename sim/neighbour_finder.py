@@ -843,13 +843,12 @@ def _write_set(
 ) -> None:
     """Row i of the sets: its first ``cnt`` candidates at the square roots of ``sq`` (the
     squared distances), then padding (-1, inf)."""
-    for p in range(idx.shape[1]):
-        if p < cnt:
-            idx[i, p] = cand[i, p]
-            dist[i, p] = np.sqrt(sq[p])
-        else:
-            idx[i, p] = -1
-            dist[i, p] = np.inf
+    for p in range(cnt):
+        idx[i, p] = cand[i, p]
+        dist[i, p] = np.sqrt(sq[p])
+    for p in range(cnt, idx.shape[1]):
+        idx[i, p] = -1
+        dist[i, p] = np.inf
     count[i] = cnt
 
 
