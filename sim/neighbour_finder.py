@@ -79,8 +79,8 @@ class NeighbourFinder:
         candidates: candidate list length (at least 2 nn + ``SPARE_CANDIDATES``).
 
     Attributes:
-        rebuilds: candidate list searches so far; reselected: rows checked or selected anew;
-        fallbacks: steps answered by the reference; renew_seconds: wall time of renewals [s].
+        rebuilds: candidate list searches so far; fallbacks: steps answered by the reference;
+        renew_seconds: wall time of renewals [s].
     """
 
     def __init__(self, r: float | None, max_neig: int | None, *, candidates: int = CANDIDATES):
@@ -91,7 +91,6 @@ class NeighbourFinder:
         self._drift = 0.0
         self._step_drift = 0.0
         self.rebuilds = 0
-        self.reselected = 0
         self.fallbacks = 0
         self.renew_seconds = 0.0
         self._last: tuple[npt.NDArray[np.float64], Neighbours] | None = None
@@ -193,7 +192,7 @@ class NeighbourFinder:
         radius: float,
         previous_count: npt.NDArray[np.int64],
     ) -> npt.NDArray[np.float64]:
-        args = (
+        return _update_rows(
             pos,
             self._cand,
             self._lim,
@@ -208,9 +207,6 @@ class NeighbourFinder:
             self._count,
             self._dist,
         )
-        slack = _update_rows(*args)
-        self.reselected += int(np.count_nonzero(slack < np.inf))
-        return slack
 
     def _start(self, pos: npt.NDArray[np.float64]) -> None:
         n = pos.shape[0]
