@@ -403,11 +403,12 @@ def _cell_list(
     where the agents of cell c are ``order[start[c]:start[c + 1]]``."""
     n = pos.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
+    inv = 1.0 / cell  # a product instead of a division: monotonic all the same
     key = np.empty(n, np.int64)
     for j in range(n):
-        cx = min(int((pos[j, 0] - lo[0]) / cell), nx - 1)
-        cy = min(int((pos[j, 1] - lo[1]) / cell), ny - 1)
-        cz = min(int((pos[j, 2] - lo[2]) / cell), nz - 1)
+        cx = min(int((pos[j, 0] - lo[0]) * inv), nx - 1)
+        cy = min(int((pos[j, 1] - lo[1]) * inv), ny - 1)
+        cz = min(int((pos[j, 2] - lo[2]) * inv), nz - 1)
         key[j] = (cx * ny + cy) * nz + cz
     start = np.zeros(nx * ny * nz + 1, np.int64)
     for j in range(n):
@@ -442,15 +443,16 @@ def _nearest_row(
     (m + 1)-th nearest distance returned; the search starts at half side ``reach``. Distances
     are compared squared (see ``_update_rows``)."""
     nx, ny, nz = dims[0], dims[1], dims[2]
+    inv = 1.0 / cell  # the same mapping as _cell_list
     xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
     while True:
         reach_sq = reach * reach
-        x0 = max(int((xi - reach - lo[0]) / cell), 0)
-        x1 = min(int((xi + reach - lo[0]) / cell), nx - 1)
-        y0 = max(int((yi - reach - lo[1]) / cell), 0)
-        y1 = min(int((yi + reach - lo[1]) / cell), ny - 1)
-        z0 = max(int((zi - reach - lo[2]) / cell), 0)
-        z1 = min(int((zi + reach - lo[2]) / cell), nz - 1)
+        x0 = max(int((xi - reach - lo[0]) * inv), 0)
+        x1 = min(int((xi + reach - lo[0]) * inv), nx - 1)
+        y0 = max(int((yi - reach - lo[1]) * inv), 0)
+        y1 = min(int((yi + reach - lo[1]) * inv), ny - 1)
+        z0 = max(int((zi - reach - lo[2]) * inv), 0)
+        z1 = min(int((zi + reach - lo[2]) * inv), nz - 1)
         whole = x0 == 0 and y0 == 0 and z0 == 0 and x1 == nx - 1 and y1 == ny - 1
         whole = whole and z1 == nz - 1
         found = 0
@@ -599,10 +601,11 @@ def _lower_limits_kernel(
     key = np.empty(n, np.int64)
     centre = np.zeros((n_cells, 3))
     members = np.zeros(n_cells, np.int64)
+    inv = 1.0 / cell  # a product instead of a division: monotonic, cells of width cell
     for j in range(n):
-        cx = min(int((old[j, 0] - lo[0]) / cell), nx - 1)
-        cy = min(int((old[j, 1] - lo[1]) / cell), ny - 1)
-        cz = min(int((old[j, 2] - lo[2]) / cell), nz - 1)
+        cx = min(int((old[j, 0] - lo[0]) * inv), nx - 1)
+        cy = min(int((old[j, 1] - lo[1]) * inv), ny - 1)
+        cz = min(int((old[j, 2] - lo[2]) * inv), nz - 1)
         c = (cx * ny + cy) * nz + cz
         key[j] = c
         members[c] += 1
