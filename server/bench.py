@@ -52,6 +52,13 @@ def add_bench_parser(sub: Any) -> None:
         help="kernel threads (default: NUMBA_NUM_THREADS, every core)",
     )
     bench.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="time each row this many times and keep the fastest, the run least slowed by "
+        "other load on the machine (default 1)",
+    )
+    bench.add_argument(
         "--parts",
         action="store_true",
         help="also time each part of the step (neighbours, law, metrics...) and print the shares",
@@ -98,16 +105,29 @@ def bench_config_overrides(algorithm: str, dynamics: str, agents: int, duration:
 
 
 def bench_row(
-    algorithm: str, dynamics: str, agents: int, duration: float, *, parts: bool = False
+    algorithm: str,
+    dynamics: str,
+    agents: int,
+    duration: float,
+    *,
+    parts: bool = False,
+    repeat: int = 1,
 ) -> dict[str, Any]:
-    """Time one configuration; returns the JSON row (with ``parts``, also ``"parts"``: wall
-    seconds per part of the step, see :meth:`Simulation.step_part_seconds`)."""
+    """Time one configuration ``repeat`` times; returns the JSON row of the fastest run (with
+    ``parts``, also ``"parts"``: wall seconds per part of its steps, see
+    :meth:`Simulation.step_part_seconds`)."""
+    if repeat < 1:
+        raise ConfigError(f"--repeat: must be >= 1, got {repeat}")
     config = load_config(None, bench_config_overrides(algorithm, dynamics, agents, duration))
     Simulation(config).step(2)  # warm-up: kernels compiled or loaded from cache
-    simulation = Simulation(config, time_parts=parts)
-    start = time.perf_counter()
-    simulation.run()
-    wall = time.perf_counter() - start
+    wall = np.inf
+    for _ in range(repeat):
+        run = Simulation(config, time_parts=parts)
+        start = time.perf_counter()
+        run.run()
+        seconds = time.perf_counter() - start
+        if seconds < wall:
+            wall, simulation = seconds, run
     steps = simulation.state.step
     sim_seconds = steps * config.sim.dt
     row = {
@@ -135,6 +155,8 @@ def run_bench_command(args: argparse.Namespace) -> int:
         raise ConfigError("--duration: must be > 0")
     if args.threads is not None and args.threads < 1:
         raise ConfigError(f"--threads: must be >= 1, got {args.threads}")
+    if args.repeat < 1:
+        raise ConfigError(f"--repeat: must be >= 1, got {args.repeat}")
     before = threads()
     if args.threads is not None:
         set_threads(args.threads)
@@ -171,7 +193,9 @@ def _bench_rows(
     for algorithm in algorithms:
         for dyn in dynamics:
             for n in agents:
-                row = bench_row(algorithm, dyn, n, args.duration, parts=args.parts)
+                row = bench_row(
+                    algorithm, dyn, n, args.duration, parts=args.parts, repeat=args.repeat
+                )
                 rows.append(row)
                 if not args.json:
                     print(

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import time
 
 import numpy as np
 import pytest
@@ -118,6 +119,24 @@ def test_bench_rejects_bad_options(capsys):
     assert "--threads" in capsys.readouterr().err
     assert main(["bench", "--algorithm", "flocky"]) == 2
     assert "--algorithm" in capsys.readouterr().err
+    assert main(["bench", "--repeat", "0"]) == 2
+    assert "--repeat" in capsys.readouterr().err
+
+
+def test_bench_repeat_keeps_the_fastest_run(monkeypatch):
+    from server import bench
+
+    delays = iter([0.06, 0.0, 0.03])  # the timed runs: the second is the fastest
+
+    class Delayed(bench.Simulation):
+        def run(self, **kwargs):
+            time.sleep(next(delays))
+            return super().run(**kwargs)
+
+    monkeypatch.setattr(bench, "Simulation", Delayed)
+    row = bench.bench_row("vasarhelyi", "point_mass", 8, 0.2, repeat=3, parts=True)
+    assert row["wall_seconds"] < 0.03
+    assert sum(row["parts"].values()) <= row["wall_seconds"]  # the parts of that same run
 
 
 def test_run_folder_reads_back(tmp_path):
