@@ -5,7 +5,8 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from sim.lobpcg import laplacian_lobpcg
+from sim.lobpcg import _precondition, laplacian_lobpcg
+from sim.metrics import LOBPCG_SMOOTHING
 
 
 def cycle_laplacian(n: int) -> sp.csr_array:
@@ -29,7 +30,7 @@ def run(lap: sp.csr_array, start: np.ndarray, tol: float = 1e-9, maxiter: int = 
         lap.indices.astype(np.int32),
         lap.data,
         start,
-        0.5 / degree,
+        LOBPCG_SMOOTHING / degree,
         agg,
         factor,
         tol,
@@ -70,3 +71,19 @@ def test_running_out_of_iterations_is_reported():
     n = 400
     status = run(cycle_laplacian(n), np.random.default_rng(3).random((n, 3)), maxiter=3)[2]
     assert status == -1
+
+
+def test_the_two_level_cycle_is_symmetric_positive_definite():
+    """LOBPCG needs an SPD preconditioner: the cycle's matrix, column by column, on a cycle
+    graph (bipartite: the Jacobi sweep's hardest case) with two aggregates."""
+    n = 30
+    lap = cycle_laplacian(n)
+    agg = (np.arange(n) >= n // 2).astype(np.int64)
+    p = np.zeros((n, 2))
+    p[np.arange(n), agg] = 1.0
+    factor = np.linalg.cholesky(p.T @ (lap.toarray() + 1e-3 * np.eye(n)) @ p)
+    csr = (lap.indptr.astype(np.int32), lap.indices.astype(np.int32), lap.data)
+    smoother = LOBPCG_SMOOTHING / lap.diagonal()
+    matrix = _precondition(np.eye(n), *csr, smoother, agg, factor)
+    np.testing.assert_allclose(matrix, matrix.T, atol=1e-12)
+    assert np.linalg.eigvalsh(matrix).min() > 0
