@@ -392,6 +392,23 @@ def _grid_nearest(
     return out_idx, out_far
 
 
+@numba.njit(cache=True, inline="always")
+def _cell_of(
+    pos: npt.NDArray[np.float64],
+    j: int,
+    lo: npt.NDArray[np.float64],
+    inv: float,
+    dims: npt.NDArray[np.int64],
+) -> int:
+    """Flat index of agent j's cell in a grid from ``lo`` with cells of side 1/``inv``
+    (``dims`` per axis). A product with 1/cell rather than a division: monotonic all the
+    same, so a pair closer than a cell's side lies in the same or neighbouring cells."""
+    cx = min(int((pos[j, 0] - lo[0]) * inv), dims[0] - 1)
+    cy = min(int((pos[j, 1] - lo[1]) * inv), dims[1] - 1)
+    cz = min(int((pos[j, 2] - lo[2]) * inv), dims[2] - 1)
+    return (cx * dims[1] + cy) * dims[2] + cz
+
+
 @numba.njit(cache=True)
 def _cell_list(
     pos: npt.NDArray[np.float64],
@@ -403,13 +420,10 @@ def _cell_list(
     where the agents of cell c are ``order[start[c]:start[c + 1]]``."""
     n = pos.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
-    inv = 1.0 / cell  # a product instead of a division: monotonic all the same
+    inv = 1.0 / cell
     key = np.empty(n, np.int64)
     for j in range(n):
-        cx = min(int((pos[j, 0] - lo[0]) * inv), nx - 1)
-        cy = min(int((pos[j, 1] - lo[1]) * inv), ny - 1)
-        cz = min(int((pos[j, 2] - lo[2]) * inv), nz - 1)
-        key[j] = (cx * ny + cy) * nz + cz
+        key[j] = _cell_of(pos, j, lo, inv, dims)
     start = np.zeros(nx * ny * nz + 1, np.int64)
     for j in range(n):
         start[key[j] + 1] += 1
@@ -443,7 +457,7 @@ def _nearest_row(
     (m + 1)-th nearest distance returned; the search starts at half side ``reach``. Distances
     are compared squared (see ``_update_rows``)."""
     nx, ny, nz = dims[0], dims[1], dims[2]
-    inv = 1.0 / cell  # the same mapping as _cell_list
+    inv = 1.0 / cell  # the mapping of _cell_of
     xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
     while True:
         reach_sq = reach * reach
@@ -601,12 +615,9 @@ def _lower_limits_kernel(
     key = np.empty(n, np.int64)
     centre = np.zeros((n_cells, 3))
     members = np.zeros(n_cells, np.int64)
-    inv = 1.0 / cell  # a product instead of a division: monotonic, cells of width cell
+    inv = 1.0 / cell
     for j in range(n):
-        cx = min(int((old[j, 0] - lo[0]) * inv), nx - 1)
-        cy = min(int((old[j, 1] - lo[1]) * inv), ny - 1)
-        cz = min(int((old[j, 2] - lo[2]) * inv), nz - 1)
-        c = (cx * ny + cy) * nz + cz
+        c = _cell_of(old, j, lo, inv, dims)
         key[j] = c
         members[c] += 1
         for q in range(3):
