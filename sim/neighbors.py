@@ -31,11 +31,14 @@ class Neighbours:
         idx: (N, k) int64 indices of the neighbours of each agent; -1 past ``count[i]``.
         dist: (N, k) float64 distances [m]; ``inf`` past ``count[i]``.
         count: (N,) int64 number of neighbours of each agent.
+        nearest: (N,) float64 distance to the nearest neighbour [m] (the row minimum of
+            ``dist``; ``inf`` for none), so that collision checks can skip rows.
     """
 
     idx: npt.NDArray[np.int64]
     dist: npt.NDArray[np.float64]
     count: npt.NDArray[np.int64]
+    nearest: npt.NDArray[np.float64]
 
     @property
     def mask(self) -> npt.NDArray[np.bool_]:
@@ -67,7 +70,10 @@ def select_neighbours(
     k = n - 1 if max_neig is None else min(max_neig, n - 1)
     if k <= 0:
         return Neighbours(
-            np.full((n, 0), -1, np.int64), np.full((n, 0), np.inf), np.zeros(n, np.int64)
+            np.full((n, 0), -1, np.int64),
+            np.full((n, 0), np.inf),
+            np.zeros(n, np.int64),
+            np.full(n, np.inf),
         )
     radius = np.inf if r is None else float(r)
     if n <= DENSE_MAX_AGENTS or k >= n - 1:
@@ -79,7 +85,7 @@ def select_neighbours(
     # kept entries are a prefix of each row (sorted ascending); pad the rest
     idx = np.where(keep, idx, -1)
     dist = np.where(keep, dist, np.inf)
-    return Neighbours(idx, dist, keep.sum(axis=1).astype(np.int64))
+    return Neighbours(idx, dist, keep.sum(axis=1).astype(np.int64), dist[:, 0].copy())
 
 
 def _dense(
@@ -115,7 +121,7 @@ def _tree(
 
 def close_pairs(nbrs: Neighbours, threshold: float) -> tuple[int, npt.NDArray[np.bool_]]:
     """Unordered neighbour pairs closer than ``threshold`` [m], and (N,) agents in one."""
-    return _close_pairs(nbrs.idx, nbrs.dist, nbrs.count, threshold)
+    return _close_pairs(nbrs.idx, nbrs.dist, nbrs.count, nbrs.nearest, threshold)
 
 
 @numba.njit(cache=True)
@@ -123,12 +129,15 @@ def _close_pairs(
     idx: npt.NDArray[np.int64],
     dist: npt.NDArray[np.float64],
     count: npt.NDArray[np.int64],
+    nearest: npt.NDArray[np.float64],
     threshold: float,
 ) -> tuple[int, npt.NDArray[np.bool_]]:
     n = idx.shape[0]
     flagged = np.zeros(n, np.bool_)
     pairs = 0
     for i in range(n):
+        if not nearest[i] < threshold:  # no close pair in this row (most rows)
+            continue
         for p in range(count[i]):
             if not dist[i, p] < threshold:
                 continue

@@ -170,6 +170,7 @@ class NeighbourFinder:
         self._idx = np.empty((n, self._k), np.int64)
         self._dist = np.empty((n, self._k))
         self._count = np.empty(n, np.int64)
+        self._nearest = np.empty(n)
         slack = self._update(pos, rows, radius, previous)
         if slack.min() <= 0.0:
             start = time.perf_counter()
@@ -183,7 +184,7 @@ class NeighbourFinder:
                 self._margin[:] = -1.0
                 return select_neighbours(pos, self.r, self.max_neig)
         self._exact_at = given
-        return Neighbours(self._idx, self._dist, self._count)
+        return Neighbours(self._idx, self._dist, self._count, self._nearest)
 
     def _update(
         self,
@@ -206,6 +207,7 @@ class NeighbourFinder:
             self._idx,
             self._count,
             self._dist,
+            self._nearest,
         )
 
     def _start(self, pos: npt.NDArray[np.float64]) -> None:
@@ -217,6 +219,7 @@ class NeighbourFinder:
         self._idx = np.full((n, self._k), -1, np.int64)
         self._dist = np.full((n, self._k), np.inf)
         self._count = np.zeros(n, np.int64)
+        self._nearest = np.full(n, np.inf)
         self._margin = np.full(n, -np.inf)  # everything selected anew
         self._drift_at_select = np.zeros(n)
         self._cand = np.zeros((n, self._m), np.int64)
@@ -701,8 +704,10 @@ def _update_rows(
     idx: npt.NDArray[np.int64],
     count: npt.NDArray[np.int64],
     dist: npt.NDArray[np.float64],
+    nearest: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
-    """Write the sets of ``rows`` into ``idx``, ``dist``, ``count`` (whole rows), from the
+    """Write the sets of ``rows`` into ``idx``, ``dist``, ``count``, ``nearest`` (whole rows,
+    see ``Neighbours``), from the
     candidate lists and ``previous_count``, the sizes of the sets they hold (see
     NeighbourFinder for the bounds).
 
@@ -731,7 +736,7 @@ def _update_rows(
         for t in range(start, stop):
             slack[t] = _update_row(
                 rows[t], pos, cand, lims, k, radius, drift, drift_at_select, margin,
-                previous_count, idx, count, dist, best_d, best_q, sq, row,
+                previous_count, idx, count, dist, nearest, best_d, best_q, sq, row,
             )  # fmt: skip
     return slack
 
@@ -751,6 +756,7 @@ def _update_row(
     idx: npt.NDArray[np.int64],
     count: npt.NDArray[np.int64],
     dist: npt.NDArray[np.float64],
+    nearest: npt.NDArray[np.float64],
     best_d: npt.NDArray[np.float64],
     best_q: npt.NDArray[np.int64],
     sq: npt.NDArray[np.float64],
@@ -767,7 +773,7 @@ def _update_row(
     if drift - drift_at_select[i] < margin[i]:
         for p in range(c):
             sq[p] = _squared_distance(pos, cand[i, p], xi, yi, zi)
-        _write_set(i, cand, sq, c, idx, dist, count)
+        _write_set(i, cand, sq, c, idx, dist, count, nearest)
         return np.inf
     lim = lims[i]  # no non-candidate is closer
     for q in range(m):
@@ -827,7 +833,7 @@ def _update_row(
         for p in range(cnt):
             sq[p] = best_d[p]  # the members' squared distances, in their new places
         farthest = np.sqrt(best_d[cnt - 1]) if cnt > 0 else 0.0
-    _write_set(i, cand, sq, cnt, idx, dist, count)
+    _write_set(i, cand, sq, cnt, idx, dist, count, nearest)
     nearest_out = min(lim, np.sqrt(near_sq))
     drift_at_select[i] = drift
     if cnt == k:
@@ -850,16 +856,20 @@ def _write_set(
     idx: npt.NDArray[np.int64],
     dist: npt.NDArray[np.float64],
     count: npt.NDArray[np.int64],
+    nearest: npt.NDArray[np.float64],
 ) -> None:
     """Row i of the sets: its first ``cnt`` candidates at the square roots of ``sq`` (the
-    squared distances), then padding (-1, inf)."""
+    squared distances), then padding (-1, inf); its size and nearest member's distance."""
+    closest = np.inf
     for p in range(cnt):
         idx[i, p] = cand[i, p]
         dist[i, p] = np.sqrt(sq[p])
+        closest = min(closest, dist[i, p])
     for p in range(cnt, idx.shape[1]):
         idx[i, p] = -1
         dist[i, p] = np.inf
     count[i] = cnt
+    nearest[i] = closest
 
 
 @numba.njit(cache=True, inline="always")

@@ -244,7 +244,7 @@ class Simulation:
         """Per-step counters of spec §6.7: neighbour pairs closer than 2 r_coll, agents within
         r_coll of an obstacle surface; and the nearest distances ever seen."""
         threshold = 2.0 * self.config.swarm.r_coll
-        nearest = float(nbrs.dist.min()) if nbrs.dist.size else np.inf
+        nearest = float(nbrs.nearest.min()) if nbrs.nearest.size else np.inf
         if nearest < threshold:
             pairs, colliding = close_pairs(nbrs, threshold)
             self.totals["agent_collision_steps"] += pairs

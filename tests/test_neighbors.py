@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.neighbors import DENSE_MAX_AGENTS, select_neighbours
+from sim.neighbors import DENSE_MAX_AGENTS, close_pairs, select_neighbours
 from sim.neighbour_finder import NeighbourFinder, _kth_by_rank, _kth_smallest, nearest_others
 
 
@@ -137,6 +137,37 @@ def assert_same_sets(got, want):
     np.testing.assert_array_equal(got.count, want.count)
     assert [set(row) for row in got.idx] == [set(row) for row in want.idx]
     np.testing.assert_allclose(np.sort(got.dist, axis=1), want.dist, rtol=1e-12)
+    np.testing.assert_array_equal(got.nearest, got.dist.min(axis=1, initial=np.inf))
+    np.testing.assert_allclose(got.nearest, want.nearest, rtol=1e-12)
+
+
+def brute_force_close_pairs(pos, nbrs, threshold):
+    """Unordered pairs {i, j} with j in N_i or i in N_j closer than threshold, and the agents
+    in one, from the pair distances."""
+    pairs = set()
+    for i, row in enumerate(as_lists(nbrs)):
+        for j in row:
+            if np.linalg.norm(pos[i] - pos[j]) < threshold:
+                pairs.add((min(i, j), max(i, j)))
+    flagged = np.zeros(len(pos), bool)
+    for i, j in pairs:
+        flagged[[i, j]] = True
+    return len(pairs), flagged
+
+
+@pytest.mark.parametrize("source", ["select", "finder"])
+def test_close_pairs_count_each_unordered_pair_once(source):
+    # directed sets: a close pair may be listed by one agent only (the cap) or by both
+    rng = np.random.default_rng(2)
+    pos = rng.uniform(0, 6, (300, 3))
+    pos[10] = pos[11] + 0.05  # a very close pair
+    nbrs = select_neighbours(pos, 150.0, 3)
+    if source == "finder":
+        nbrs = NeighbourFinder(150.0, 3)(pos)
+    pairs, flagged = close_pairs(nbrs, 0.6)
+    want_pairs, want_flagged = brute_force_close_pairs(pos, nbrs, 0.6)
+    assert pairs == want_pairs > 1
+    np.testing.assert_array_equal(flagged, want_flagged)
 
 
 @pytest.mark.parametrize(("r", "nn"), [(150.0, 10), (2.5, 10), (None, 6), (150.0, 64)])

@@ -137,7 +137,7 @@ class Replay(Timeline):
         swarm = self.config.swarm
         pos = self.pos[k]
         nbrs = select_neighbours(pos, swarm.r, swarm.max_neig)
-        colliding = (nbrs.dist < 2.0 * swarm.r_coll).any(axis=1)
+        colliding = nbrs.nearest < 2.0 * swarm.r_coll
         if self.world.n_obstacles:
             colliding |= (surface_distances(self.world, pos) < swarm.r_coll).any(axis=1)
         return Frame(
