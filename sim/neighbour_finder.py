@@ -95,6 +95,8 @@ class NeighbourFinder:
         self.renew_seconds = 0.0
         self._last: tuple[npt.NDArray[np.float64], Neighbours] | None = None
         self._exact_at: npt.NDArray[np.float64] | None = None  # positions the lists cover
+        self._lim = np.zeros(0)  # per-agent bounds, from the first selection on (_start)
+        self._rate = np.zeros(0)
 
     def set_rule(self, r: float | None, max_neig: int | None) -> None:
         """Change the rule (a live parameter change); everything is selected anew."""
@@ -112,17 +114,12 @@ class NeighbourFinder:
             return
         old_pos = np.ascontiguousarray(old_pos, dtype=np.float64)
         new_pos = np.ascontiguousarray(new_pos, dtype=np.float64)
-        largest = _largest_relative_displacement(old_pos, new_pos)
-        self._step_drift = 2.0 * largest * (1.0 + 1e-9) + 1e-12
+        tracked = self._n == len(old_pos) and self._m < self._n - 1  # lists to keep exact
+        local = tracked and self._reach > 0 and self._n >= LOCAL_MIN_AGENTS
+        self._step_drift = _lower_limits(
+            old_pos, new_pos, self._lim, self._rate, self._reach if local else 0.0, tracked
+        )
         self._drift += self._step_drift
-        if self._n == len(old_pos) and self._m < self._n - 1:
-            if self._reach > 0 and self._n >= LOCAL_MIN_AGENTS:
-                _lower_limits(
-                    old_pos, new_pos, self._lim, self._rate, self._reach, self._step_drift
-                )
-            else:
-                self._lim -= self._step_drift
-                self._rate[:] = self._step_drift
 
     def __call__(self, pos: npt.NDArray[np.float64]) -> Neighbours:
         """The neighbour sets at positions ``pos`` (N, 3).
@@ -562,16 +559,25 @@ def _lower_limits(
     lim: npt.NDArray[np.float64],
     rate: npt.NDArray[np.float64],
     reach: float,
-    step_drift: float,
-) -> None:
-    """Lower ``lim`` (N,) in place for one step from ``old`` to ``new`` (see NeighbourFinder),
-    and store each decrease in ``rate`` (N,).
-
-    ``reach`` sets the cell size G (at least ``reach``; larger when the cells would be too
-    many); ``step_drift`` bounds any pair's change (2 max |d_i - mean(d)|).
+    tracked: bool,
+) -> float:
+    """The step's drift bound D [m] (any pair distance changed by at most D, 2 max |d_i -
+    mean(d)| of the displacements d = new - old, rounded up) and, when ``tracked``, ``lim``
+    (N,) lowered in place for the step (see NeighbourFinder), each decrease stored in ``rate``
+    (N,): by the local bound on cells of side G when ``reach`` > 0 (G at least ``reach``,
+    larger when the cells would be too many), else by D. One call per step.
     """
-    lo, cell, dims = _grid_shape(old, reach, old.shape[0])
-    _lower_limits_kernel(old, new, lim, rate, lo, cell, dims, step_drift)
+    step_drift = 2.0 * _largest_relative_displacement(old, new) * (1.0 + 1e-9) + 1e-12
+    if not tracked:
+        return step_drift
+    if reach > 0.0:
+        lo, cell, dims = _grid_shape(old, reach, old.shape[0])
+        _lower_limits_kernel(old, new, lim, rate, lo, cell, dims, step_drift)
+        return step_drift
+    for i in range(lim.shape[0]):
+        lim[i] -= step_drift
+        rate[i] = step_drift
+    return step_drift
 
 
 @numba.njit(cache=True)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -26,9 +27,24 @@ def step_point_mass(
     state: SwarmState, command: npt.NDArray[np.float64], dt: float, config: Config
 ) -> SwarmState:
     """One step: velocity := command (N, 3) [m/s]; position += dt velocity."""
-    vel = np.array(command, dtype=np.float64)
+    command = np.ascontiguousarray(command, dtype=np.float64)
+    pos, vel = _euler_step(np.ascontiguousarray(state.pos, dtype=np.float64), command, dt)
     step = state.step + 1
-    return SwarmState(pos=state.pos + dt * vel, vel=vel, time=step * dt, step=step)
+    return SwarmState(pos=pos, vel=vel, time=step * dt, step=step)
+
+
+@numba.njit(cache=True)
+def _euler_step(
+    pos: npt.NDArray[np.float64], command: npt.NDArray[np.float64], dt: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """New (positions, velocities) (N, 3): v = command, p + dt v (one pass, new arrays)."""
+    new_pos = np.empty_like(pos)
+    vel = np.empty_like(command)
+    for i in range(pos.shape[0]):
+        for q in range(3):
+            vel[i, q] = command[i, q]
+            new_pos[i, q] = pos[i, q] + dt * command[i, q]
+    return new_pos, vel
 
 
 POINT_MASS = register_dynamics(
