@@ -565,18 +565,46 @@ def _lower_limits(
     mean(d)| of the displacements d = new - old, rounded up) and, when ``tracked``, ``lim``
     (N,) lowered in place for the step (see NeighbourFinder), each decrease stored in ``rate``
     (N,): by the local bound on cells of side G when ``reach`` > 0 (G at least ``reach``,
-    larger when the cells would be too many), else by D. One call per step.
+    larger when the cells would be too many), else by D. One call per step, two passes over
+    the agents for D and the cells' sums, two more for the local bound.
     """
-    step_drift = 2.0 * _largest_relative_displacement(old, new) * (1.0 + 1e-9) + 1e-12
-    if not tracked:
-        return step_drift
-    if reach > 0.0:
-        lo, cell, dims = _grid_shape(old, reach, old.shape[0])
-        _lower_limits_kernel(old, new, lim, rate, lo, cell, dims, step_drift)
-        return step_drift
-    for i in range(lim.shape[0]):
-        lim[i] -= step_drift
-        rate[i] = step_drift
+    n = old.shape[0]
+    local = tracked and reach > 0.0
+    mean = np.zeros(3)
+    lo = old[0].copy()
+    hi = old[0].copy()
+    for j in range(n):  # the mean displacement, and the box of the old positions
+        for q in range(3):
+            mean[q] += new[j, q] - old[j, q]
+            lo[q] = min(lo[q], old[j, q])
+            hi[q] = max(hi[q], old[j, q])
+    mean /= n
+    cell, dims = _grid_dims(hi - lo, reach if local else 1.0, n)
+    n_cells = dims[0] * dims[1] * dims[2] if local else 0
+    key = np.empty(n if local else 0, np.int64)  # each agent's cell
+    centre = np.zeros((n_cells, 3))  # the cells' mean displacements (sums, first)
+    members = np.zeros(n_cells, np.int64)
+    inv = 1.0 / cell
+    largest = 0.0
+    for j in range(n):
+        s = 0.0
+        for q in range(3):
+            e = new[j, q] - old[j, q] - mean[q]
+            s += e * e
+        largest = max(largest, s)
+        if local:
+            c = _cell_of(old, j, lo, inv, dims)
+            key[j] = c
+            members[c] += 1
+            for q in range(3):
+                centre[c, q] += new[j, q] - old[j, q]
+    step_drift = 2.0 * np.sqrt(largest) * (1.0 + 1e-9) + 1e-12
+    if local:
+        _local_lower_limits(old, new, lim, rate, key, centre, members, cell, dims, step_drift)
+    elif tracked:
+        for i in range(lim.shape[0]):
+            lim[i] -= step_drift
+            rate[i] = step_drift
     return step_drift
 
 
@@ -592,7 +620,16 @@ def _grid_shape(
         for q in range(3):
             lo[q] = min(lo[q], pos[j, q])
             hi[q] = max(hi[q], pos[j, q])
-    extent = hi - lo
+    cell, dims = _grid_dims(hi - lo, cell, max_cells)
+    return lo, cell, dims
+
+
+@numba.njit(cache=True)
+def _grid_dims(
+    extent: npt.NDArray[np.float64], cell: float, max_cells: int
+) -> tuple[float, npt.NDArray[np.int64]]:
+    """Cell size (``cell`` or larger, for at most ``max_cells`` cells) and cells per axis of
+    a uniform grid over a box of sides ``extent`` (3,) [m]."""
     cell = max(cell, 1e-9 * max(extent.max(), 1.0))
     while True:
         total = 1.0
@@ -604,33 +641,27 @@ def _grid_shape(
     dims = np.empty(3, np.int64)
     for q in range(3):
         dims[q] = int(np.floor(extent[q] / cell)) + 1
-    return lo, cell, dims
+    return cell, dims
 
 
 @numba.njit(cache=True)
-def _lower_limits_kernel(
+def _local_lower_limits(
     old: npt.NDArray[np.float64],
     new: npt.NDArray[np.float64],
     lim: npt.NDArray[np.float64],
     rate: npt.NDArray[np.float64],
-    lo: npt.NDArray[np.float64],
+    key: npt.NDArray[np.int64],
+    centre: npt.NDArray[np.float64],
+    members: npt.NDArray[np.int64],
     cell: float,
     dims: npt.NDArray[np.int64],
     step_drift: float,
 ) -> None:
+    """The local bound of ``_lower_limits`` from each agent's cell ``key`` (N,), the cells'
+    summed displacements ``centre`` (made means here) and ``members`` counts."""
     n = old.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
     n_cells = nx * ny * nz
-    key = np.empty(n, np.int64)
-    centre = np.zeros((n_cells, 3))
-    members = np.zeros(n_cells, np.int64)
-    inv = 1.0 / cell
-    for j in range(n):
-        c = _cell_of(old, j, lo, inv, dims)
-        key[j] = c
-        members[c] += 1
-        for q in range(3):
-            centre[c, q] += new[j, q] - old[j, q]
     for c in range(n_cells):
         if members[c] > 0:
             for q in range(3):
@@ -672,27 +703,6 @@ def _lower_limits_kernel(
         lowered = max(lim[i] - step_drift, near)
         rate[i] = lim[i] - lowered
         lim[i] = lowered
-
-
-@numba.njit(cache=True)
-def _largest_relative_displacement(
-    old: npt.NDArray[np.float64], new: npt.NDArray[np.float64]
-) -> float:
-    """max_i |d_i - mean(d)| of the displacements d = new - old (N, 3)."""
-    n = old.shape[0]
-    mean = np.zeros(3)
-    for i in range(n):
-        for q in range(3):
-            mean[q] += new[i, q] - old[i, q]
-    mean /= n
-    largest = 0.0
-    for i in range(n):
-        s = 0.0
-        for q in range(3):
-            e = new[i, q] - old[i, q] - mean[q]
-            s += e * e
-        largest = max(largest, s)
-    return np.sqrt(largest)
 
 
 @numba.njit(cache=True, parallel=PARALLEL)
