@@ -573,13 +573,16 @@ def _lower_limits(
     mean = np.zeros(3)
     lo = old[0].copy()
     hi = old[0].copy()
-    for j in range(n):  # the mean displacement, and the box of the old positions
+    for j in range(n):  # the mean displacement, and (for the local bound) the grid's box
         for q in range(3):
             mean[q] += new[j, q] - old[j, q]
-            lo[q] = min(lo[q], old[j, q])
-            hi[q] = max(hi[q], old[j, q])
+            if local:
+                lo[q] = min(lo[q], old[j, q])
+                hi[q] = max(hi[q], old[j, q])
     mean /= n
-    cell, dims = _grid_dims(hi - lo, reach if local else 1.0, n)
+    cell, dims = 1.0, np.ones(3, np.int64)
+    if local:
+        cell, dims = _grid_dims(hi - lo, reach, n)
     n_cells = dims[0] * dims[1] * dims[2] if local else 0
     key = np.empty(n if local else 0, np.int64)  # each agent's cell
     centre = np.zeros((n_cells, 3))  # the cells' mean displacements (sums, first)
