@@ -1,6 +1,10 @@
 # swarmlab serve in a slim image: REST API + dashboard on 8000, 3D viewer on 8080.
 #   docker build -t swarmlab .
 #   docker run -p 8000:8000 -p 8080:8080 -v swarmlab-data:/data swarmlab
+# The server listens on every interface of the container, so it is never open: it takes the
+# presenter's token from SWARMLAB_API_TOKEN (docker run -e SWARMLAB_API_TOKEN=...) or generates
+# one and prints the presenter's and the audience's links (docker logs); open them with the
+# host's address, e.g. http://localhost:8080/?token=...
 FROM python:3.11-slim
 
 ENV PYTHONUNBUFFERED=1 \

@@ -4,18 +4,26 @@ The live simulation steps in its own thread; the viewer (viser, ``server.viewer`
 installed) listens on the viewer port; uvicorn serves the API and the dashboard on the API
 port. Ctrl-C or SIGTERM: uvicorn stops taking requests, the run manager interrupts running
 runs, then the viewer and the simulation stop.
+
+Both ports follow one access model (``server.access``). Bound to anything but loopback, the
+server is never open: with no token given, one is generated and printed once with the
+presenter's and the audience's links.
 """
 
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import logging
 import math
 import signal
+import socket
+import struct
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from server.access import AccessPolicy
     from server.live import LiveSession
     from server.settings import Settings
 
@@ -35,21 +43,54 @@ def add_serve_parser(sub: Any) -> None:
     serve.add_argument("--host", help="interface to bind (default 127.0.0.1, SWARMLAB_HOST)")
     serve.add_argument("--viewer-port", type=int, help="3D viewer port (default 8080)")
     serve.add_argument("--api-port", type=int, help="REST API and dashboard port (default 8000)")
+    serve.add_argument(
+        "--token",
+        help="the presenter's token (default SWARMLAB_API_TOKEN; generated when the host is "
+        "not loopback)",
+    )
+    serve.add_argument(
+        "--audience",
+        choices=("anyone", "code", "nobody"),
+        help="who may watch without the token (default: anyone on loopback, code when exposed)",
+    )
+    serve.add_argument(
+        "--join-code", help="the audience's join code (default: generated for --audience code)"
+    )
     serve.set_defaults(func=run_serve)
 
 
 def settings_from_args(args: argparse.Namespace) -> Settings:
-    """Settings from ``SWARMLAB_*`` variables, with the command line's values on top."""
+    """Settings from ``SWARMLAB_*`` variables, with the command line's values on top, and the
+    secrets an exposed server needs generated when none was given."""
+    from pydantic import SecretStr
+
+    from server.access import is_loopback, new_join_code, new_token
     from server.settings import Settings
 
-    given = {"host": args.host, "viewer_port": args.viewer_port, "api_port": args.api_port}
-    return Settings(**{k: v for k, v in given.items() if v is not None})
+    given = {
+        "host": args.host,
+        "viewer_port": args.viewer_port,
+        "api_port": args.api_port,
+        "api_token": args.token,
+        "audience": args.audience,
+        "join_code": args.join_code,
+    }
+    settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    generated: dict[str, Any] = {}
+    exposed = not is_loopback(settings.host)
+    if exposed and settings.api_token is None:
+        generated["api_token"] = SecretStr(new_token())
+    audience = settings.audience or ("code" if exposed else "anyone")
+    if audience == "code" and settings.join_code is None:
+        generated["join_code"] = SecretStr(new_join_code())
+    return settings.model_copy(update=generated) if generated else settings
 
 
 def run_serve(args: argparse.Namespace) -> int:
     """Run until Ctrl-C or SIGTERM; return the exit status."""
     import uvicorn  # imported here: the other sub-commands start faster without the servers
 
+    from server.access import AccessPolicy
     from server.api import create_app
     from server.api.logs import configure_logging
     from server.live import LiveSession
@@ -57,9 +98,10 @@ def run_serve(args: argparse.Namespace) -> int:
 
     settings = settings_from_args(args)
     configure_logging(settings.log_format, settings.log_level)
+    policy = AccessPolicy.from_settings(settings)
     session = LiveSession(load_config(args.preset), speed=1.0, playing=True)
-    app = create_app(settings, live=session)
-    viewer = _start_viewer(session, settings, app.state.store)
+    app = create_app(settings, live=session, policy=policy)
+    viewer = _start_viewer(session, settings, app.state.store, policy)
     app.state.viewer = viewer
     session.start()
     server = uvicorn.Server(
@@ -72,10 +114,8 @@ def run_serve(args: argparse.Namespace) -> int:
             timeout_graceful_shutdown=math.ceil(settings.shutdown_grace) + 5,
         )
     )
-    print(f"REST API and dashboard: http://{_display(settings.host)}:{settings.api_port}/")
-    print(f"API documentation:      http://{_display(settings.host)}:{settings.api_port}/docs")
-    if viewer is not None:
-        print(f"3D viewer:              {viewer.url}")
+    viewer_port = viewer.gate.port if viewer is not None else None
+    print(access_banner(settings, policy, viewer_port), flush=True)
     received: list[int] = []
 
     def note(signum: int, frame: FrameType | None) -> None:
@@ -94,16 +134,71 @@ def run_serve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _start_viewer(session: LiveSession, settings: Settings, store: Any) -> Any:
+def _start_viewer(
+    session: LiveSession, settings: Settings, store: Any, policy: AccessPolicy
+) -> Any:
     try:
         from server.viewer import Viewer
     except ImportError:
         log.warning("3D viewer not available (server.viewer is missing)")
         return None
-    viewer = Viewer(session, host=settings.host, port=settings.viewer_port, store=store)
+    viewer = Viewer(
+        session, host=settings.host, port=settings.viewer_port, store=store, policy=policy
+    )
     viewer.start()
     return viewer
 
 
-def _display(host: str) -> str:
-    return "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
+def access_banner(settings: Settings, policy: AccessPolicy, viewer_port: int | None) -> str:
+    """The links to print at start: the presenter's (with the token, once) and the audience's."""
+    host = display_host(settings.host)
+    api = f"http://{host}:{settings.api_port}"
+    viewer = f"http://{host}:{viewer_port}" if viewer_port is not None else None
+    token = f"/?token={policy.token}" if policy.token else "/"
+    lines = []
+    if policy.open:
+        lines.append(f"Serving on {settings.host} for this computer only (no token needed).")
+    else:
+        lines.append(f"Serving on {settings.host}; the token below controls the simulation.")
+    rows = [("3D viewer (presenter)", f"{viewer}{token}" if viewer else None)]
+    rows.append(("Dashboard and REST API", f"{api}{token}"))
+    rows.append(("API documentation", f"{api}/docs"))
+    if viewer and not policy.open and policy.audience != "nobody":
+        join = f"/?join={policy.join_code}" if policy.audience == "code" else "/"
+        rows.append(("Audience join link", f"{viewer}{join}"))
+    width = max(len(label) for label, _ in rows) + 2
+    lines += [f"  {label + ':':<{width}}{url}" for label, url in rows if url]
+    if policy.audience == "code" and not policy.open:
+        lines.append(f"  Join code: {policy.join_code}")
+    return "\n".join(lines)
+
+
+def display_host(host: str) -> str:
+    """The address to put in links: a wildcard bind becomes this machine's LAN address."""
+    if host not in ("0.0.0.0", "::", ""):
+        return host
+    return next(iter(lan_addresses()), "127.0.0.1")
+
+
+def lan_addresses() -> list[str]:
+    """This machine's IPv4 addresses outside loopback (Linux interfaces; none elsewhere)."""
+    try:
+        import fcntl
+    except ImportError:
+        return []
+    found = []
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        for _, name in socket.if_nameindex():
+            request = struct.pack("256s", name[:15].encode())
+            try:
+                answer = fcntl.ioctl(probe.fileno(), SIOCGIFADDR, request)
+            except OSError:
+                continue
+            address = socket.inet_ntoa(answer[20:24])
+            if not ipaddress.ip_address(address).is_loopback:
+                found.append(address)
+    return found
+
+
+SIOCGIFADDR = 0x8915
+"""Linux ioctl: an interface's IPv4 address (reads the interface table; sends nothing)."""

@@ -51,7 +51,38 @@ class Settings(BaseSettings):
         description="Most agent-samples (samples x agents) of a recorded trajectory",
     )
     api_token: SecretStr | None = Field(
-        None, description="When set, mutating requests need 'Authorization: Bearer <token>'"
+        None,
+        description="The presenter's token (both ports); required, or generated at start, "
+        "when the host is not loopback",
+    )
+    audience: Literal["anyone", "code", "nobody"] | None = Field(
+        None,
+        description="Who may watch without the token: anyone, holders of the join code, "
+        "nobody (default: anyone on loopback, code when exposed)",
+    )
+    join_code: SecretStr | None = Field(
+        None, description="The audience's join code (default: generated when audience is code)"
+    )
+    allowed_hosts: list[str] = Field(
+        [],
+        description="Host names the servers answer to besides loopback and the bound host "
+        "(400 for any other Host header), e.g. ['teacher-laptop.local']",
+    )
+    max_steps: int = Field(
+        1_000_000, ge=1, description="Most steps (end_time / dt) per run, REST or live"
+    )
+    max_run_wall_seconds: float = Field(
+        3600.0, gt=0, description="Wall time after which a worker stops a run (failed) [s]"
+    )
+    max_response_bytes: int = Field(
+        50_000_000,
+        ge=1_000,
+        description="Largest JSON trajectory response (413 naming max_frames above) [bytes]",
+    )
+    max_store_bytes: int = Field(
+        2_000_000_000,
+        ge=1_000_000,
+        description="Quota of the run store's results (507 on a save past it) [bytes]",
     )
     cors_origins: list[str] = Field(
         [], description="Origins allowed by CORS (empty: CORS off), e.g. ['http://x:3000']"
@@ -65,9 +96,9 @@ class Settings(BaseSettings):
         5.0, ge=0, description="Seconds running runs get to stop at shutdown before the kill"
     )
 
-    @field_validator("api_token")
+    @field_validator("api_token", "join_code")
     @classmethod
-    def _empty_token_is_none(cls, value: SecretStr | None) -> SecretStr | None:
+    def _empty_secret_is_none(cls, value: SecretStr | None) -> SecretStr | None:
         return value if value is not None and value.get_secret_value() else None
 
     @property

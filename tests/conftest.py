@@ -7,6 +7,15 @@ from server.viewer import Viewer
 from sim.config import load_config
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _testserver_is_a_known_host():
+    """Starlette's TestClient sends ``Host: testserver``; the API accepts it as a named host
+    (every other name but loopback is refused, as in production)."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("SWARMLAB_ALLOWED_HOSTS", '["testserver"]')
+        yield
+
+
 @pytest.fixture
 def viewer():
     """A viewer on a free port over a live session of 12 point masses in open sky (speed 5x)."""

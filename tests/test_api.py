@@ -343,14 +343,15 @@ def test_dashboard_is_served(client):
 
 
 def test_token_guards_mutating_requests(tmp_path):
+    # on loopback with a token, anyone else is audience: reads of published runs only
     with TestClient(create_app(make_settings(tmp_path, api_token="s3cret"))) as client:
-        assert post(client, SHORT).status_code == 401
+        assert post(client, SHORT).status_code == 403
         wrong = client.post("/api/runs", json=SHORT, headers={"Authorization": "Bearer nope"})
-        assert wrong.status_code == 401 and wrong.headers["www-authenticate"] == "Bearer"
+        assert wrong.status_code == 403 and "wrong token" in wrong.json()["detail"]
         good = client.post("/api/runs", json=SHORT, headers={"Authorization": "Bearer s3cret"})
         assert good.status_code == 202
         assert client.get("/api/runs").status_code == 200
-        assert client.delete(f"/api/runs/{good.json()['id']}").status_code == 401
+        assert client.delete(f"/api/runs/{good.json()['id']}").status_code == 403
 
 
 def test_body_size_is_limited(tmp_path):

@@ -12,8 +12,9 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
 import sim
-from server.api.deps import require_token
+from server.access import AccessPolicy
 from server.api.errors import install_error_handlers
+from server.api.guard import GuardMiddleware, authorize
 from server.api.middleware import AccessLogMiddleware, BodyLimitMiddleware
 from server.api.routes import health, presets, runs
 from server.api.routes import live as live_routes
@@ -29,18 +30,26 @@ or a full configuration, follow it, read its metric series and trajectory, expor
 steer the live simulation of the 3D viewer. The dashboard is served at `/`."""
 
 
-def create_app(settings: Settings | None = None, *, live: LiveSession | None = None) -> FastAPI:
+def create_app(
+    settings: Settings | None = None,
+    *,
+    live: LiveSession | None = None,
+    policy: AccessPolicy | None = None,
+) -> FastAPI:
     """A new application with its own store and run manager.
 
     Args:
         settings: server settings (default: read from ``SWARMLAB_*`` variables).
         live: the live simulation to expose under ``/api/live`` (its owner starts and stops
             it); without one those endpoints answer 404.
+        policy: the access model (default: the one of ``settings``; an exposed host without a
+            token is a ValueError, never an open server).
 
     The run manager starts with the application's lifespan (``with TestClient(app)``, or
     uvicorn) and, at shutdown, interrupts running runs and stops its workers.
     """
     settings = settings or Settings()
+    policy = policy or AccessPolicy.from_settings(settings)
     store = RunStore(settings.db_path)
 
     @asynccontextmanager
@@ -62,13 +71,14 @@ def create_app(settings: Settings | None = None, *, live: LiveSession | None = N
         lifespan=lifespan,
     )
     app.state.settings = settings
+    app.state.policy = policy
     app.state.store = store
     app.state.live = live
     app.state.viewer = None  # swarmlab serve puts its 3D viewer here
     install_error_handlers(app)
-    guarded = [Depends(require_token)]
-    for module in (runs, presets, live_routes, health):
-        app.include_router(module.router, dependencies=guarded)
+    for module in (runs, presets, live_routes):
+        app.include_router(module.router, dependencies=[Depends(authorize)])
+    app.include_router(health.router)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -77,6 +87,7 @@ def create_app(settings: Settings | None = None, *, live: LiveSession | None = N
             allow_headers=["Authorization", "Content-Type"],
         )
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(GuardMiddleware, policy=policy, origins=settings.cors_origins)
     app.add_middleware(AccessLogMiddleware)
     if settings.web_dir.is_dir():
         app.mount("/", StaticFiles(directory=settings.web_dir, html=True), name="dashboard")

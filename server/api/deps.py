@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-import secrets
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
-from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from server.live import LiveSession
 from server.runs import RunManager
 from server.settings import Settings
 from server.store import RunStore
-
-_bearer = HTTPBearer(auto_error=False, description="The server's SWARMLAB_API_TOKEN")
-
-SAFE_METHODS = frozenset(("GET", "HEAD", "OPTIONS"))
 
 
 def get_settings(request: Request) -> Settings:
@@ -45,19 +39,3 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[RunStore, Depends(get_store)]
 ManagerDep = Annotated[RunManager, Depends(get_manager)]
 LiveDep = Annotated[LiveSession, Depends(get_live)]
-
-
-def require_token(
-    request: Request,
-    settings: SettingsDep,
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
-) -> None:
-    """With ``api_token`` set, a mutating request needs ``Authorization: Bearer <token>``."""
-    token = settings.api_token
-    if token is None or request.method in SAFE_METHODS:
-        return
-    given = credentials.credentials if credentials is not None else ""
-    if not secrets.compare_digest(given.encode(), token.get_secret_value().encode()):
-        raise HTTPException(
-            401, "missing or wrong API token", headers={"WWW-Authenticate": "Bearer"}
-        )

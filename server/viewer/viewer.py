@@ -1,4 +1,9 @@
-"""The live browser viewer: a viser server showing the live session or a stored run.
+"""The live browser viewer: viser servers showing the live session or a stored run.
+
+Two viser servers on private loopback ports share one scene: the presenter's, with every
+panel, and the audience's, with a watching panel only. The :class:`~server.viewer.gate.ViewerGate`
+on the public port admits each browser by the access model and relays it to the server of its
+role (see ``server.access``).
 
 A frame loop in its own thread reads ``session.snapshot()`` (never blocking the simulation
 thread), at most ``fps`` times a second sends one batched scene update inside
@@ -15,16 +20,24 @@ running underneath), like a stored run.
 from __future__ import annotations
 
 import collections
+import contextlib
+import io
 import logging
 import math
+import secrets
 import threading
 import time
-from dataclasses import astuple
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import astuple, dataclass
 from typing import Literal
 
 import viser
 
+from server.access import AccessPolicy, Role, is_loopback
 from server.live import LiveSession
+from server.viewer.audience import AudiencePanel
+from server.viewer.gate import ViewerGate, admit_gate_only
 from server.viewer.gui import Gui, build_gui
 from server.viewer.mission import MissionReplay, MissionRunner
 from server.viewer.mission_scene import MissionScene
@@ -47,14 +60,37 @@ SLOW_PERIOD = 0.25
 """Wall time between two refreshes of plots, readouts and synced controls [s]."""
 
 
+@dataclass
+class Stage:
+    """One viser server with its copy of the swarm and mission scenes."""
+
+    server: viser.ViserServer
+    scene: SwarmScene
+    mission_scene: MissionScene
+
+    @classmethod
+    def start(cls, label: str, gate_secret: str) -> Stage:
+        """A viser server on a private loopback port that admits the gate's relay only.
+
+        viser's startup banner, which would advertise the private port, is kept off stdout.
+        """
+        with contextlib.redirect_stdout(io.StringIO()):
+            server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+        admit_gate_only(server, gate_secret)
+        server.gui.set_panel_label(label)
+        return cls(server, SwarmScene(server), MissionScene(server))
+
+
 class Viewer:
     """The 3D viewer and GUI of ``session`` on ``http://host:port``.
 
     Args:
         session: the live simulation to show and control.
-        host, port: where viser listens (port 0: any free port; a busy port moves up).
+        host, port: the public address (port 0: any free port; a busy port is an error).
         store: the run store for "open run" and "save live run" (optional).
         fps: largest scene update rate [Hz].
+        policy: who may watch and who may control (default: open on loopback; an exposed
+            ``host`` needs a policy with a token).
     """
 
     def __init__(
@@ -65,7 +101,13 @@ class Viewer:
         port: int = 8080,
         store: RunStore | None = None,
         fps: float = 30.0,
+        policy: AccessPolicy | None = None,
     ) -> None:
+        if policy is None:
+            if not is_loopback(host):
+                raise ValueError(f"host {host}: an exposed viewer needs an access policy")
+            policy = AccessPolicy.open_local()
+        self.policy = policy
         self.session = session
         self.store = store
         self.options = SceneOptions()
@@ -86,25 +128,51 @@ class Viewer:
         self._rate_probe: tuple[float, float] | None = None
         self._sim_rate = math.nan
         self.history = MetricHistory()
+        self.presenter: Stage
+        self.audience: Stage
         self.server: viser.ViserServer
         self.scene: SwarmScene
         self.mission_scene: MissionScene
         self.gui: Gui
+        self.audience_panel: AudiencePanel
+        self.gate: ViewerGate
 
     # ---------------------------------------------------------------- lifecycle
 
     @property
     def url(self) -> str:
-        """The address to open in a browser."""
-        return f"http://{self._host}:{self.server.get_port()}"
+        """The address to open in a browser (the public port)."""
+        host = "127.0.0.1" if self._host in ("0.0.0.0", "::", "") else self._host
+        return f"http://{host}:{self.gate.port}"
+
+    @property
+    def stages(self) -> tuple[Stage, Stage]:
+        """The presenter's and the audience's viser servers with their scenes."""
+        return self.presenter, self.audience
 
     def start(self) -> None:
-        """Start viser, build the GUI and start the frame loop."""
-        self.server = viser.ViserServer(host=self._host, port=self._port, verbose=False)
-        self.server.gui.set_panel_label("SwarmLab")
-        self.scene = SwarmScene(self.server)
-        self.mission_scene = MissionScene(self.server)
+        """Start the viser servers and the gate, build the panels and start the frame loop."""
+        secret = secrets.token_urlsafe(24)
+        self.presenter = Stage.start("SwarmLab", secret)
+        self.audience = Stage.start("SwarmLab: watching", secret)
+        self.server = self.presenter.server
+        self.scene = self.presenter.scene
+        self.mission_scene = self.presenter.mission_scene
         self.gui = build_gui(self)
+        self.audience_panel = AudiencePanel(self.audience.server)
+        self.gate = ViewerGate(
+            self.policy,
+            host=self._host,
+            port=self._port,
+            upstream=self._upstream_port,
+            secret=secret,
+        )
+        try:
+            self.gate.start()
+        except OSError:
+            for stage in self.stages:
+                stage.server.stop()
+            raise
         self.gui.controls.on_pending = self._show_pending
         self.session.on_event(self._events.append)
         self._stop.clear()
@@ -118,7 +186,22 @@ class Viewer:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(5.0)
-        self.server.stop()
+        self.gate.stop()
+        for stage in self.stages:
+            stage.server.stop()
+
+    def _upstream_port(self, role: Role) -> int:
+        """The private port of the viser server that serves ``role``."""
+        stage = self.presenter if role == "presenter" else self.audience
+        return stage.server.get_port()
+
+    @contextmanager
+    def _atomic(self) -> Iterator[None]:
+        """One scene update for both servers (each sends it in one websocket window)."""
+        with ExitStack() as stack:
+            for stage in self.stages:
+                stack.enter_context(stage.server.atomic())
+            yield
 
     # ---------------------------------------------------------------- actions
 
@@ -285,10 +368,11 @@ class Viewer:
         drawn = (frame.scene_key, frame.time, frame.config, astuple(self.options))
         if drawn != self._drawn:
             self._drawn = drawn
-            with self.server.atomic():
-                self.scene.update(frame, self.options, now)
-                if self.options.follow:
-                    self.scene.follow(frame)
+            with self._atomic():
+                for stage in self.stages:
+                    stage.scene.update(frame, self.options, now)
+                    if self.options.follow:
+                        stage.scene.follow(frame)
         if self.replay is None and 0 <= self.options.selected < len(frame.pos):
             i = self.options.selected
             self.gui.inspector.add(frame.time, frame.pos[i], frame.vel[i])
@@ -300,13 +384,15 @@ class Viewer:
     def _tick_mission(self, mission: MissionReplay, elapsed: float, now: float) -> None:
         k = mission.index_at(self._advance(mission, elapsed))
         if self._scene_key != mission.key:
-            self.mission_scene.build(mission)
+            for stage in self.stages:
+                stage.mission_scene.build(mission)
             self._scene_key = mission.key
             self._drawn = None
-        with self.server.atomic():
-            self.mission_scene.update(mission, k, self.options, now)
-            if self.options.follow:
-                self.mission_scene.follow(mission, k)
+        with self._atomic():
+            for stage in self.stages:
+                stage.mission_scene.update(mission, k, self.options, now)
+                if self.options.follow:
+                    stage.mission_scene.follow(mission, k)
         if now - self._last_slow >= SLOW_PERIOD:
             self._last_slow = now
             self.gui.drone.plots.show(k)
@@ -366,10 +452,11 @@ class Viewer:
 
     def _rebuild(self, frame: Frame) -> None:
         after_mission = self._scene_key is not None and self._scene_key[0] == "mission"
-        self.scene.build(frame)
-        if after_mission:
-            self.server.initial_camera.far = DEFAULT_FAR
-            point_cameras(self.server)
+        for stage in self.stages:
+            stage.scene.build(frame)
+            if after_mission:
+                stage.server.initial_camera.far = DEFAULT_FAR
+                point_cameras(stage.server)
         self._scene_key = frame.scene_key
         self._drawn = None
         self.history.clear()
@@ -385,6 +472,9 @@ class Viewer:
             k = replay.index_at(self.replay_time) + 1
             series = {name: values[:k] for name, values in replay.series.items()}
             self.gui.plots.update(replay.time[:k], series, replay.config)
+            self.audience_panel.update(
+                f"Replaying {replay.name}.", replay.time[:k], series, replay.config
+            )
             if 0 <= i < replay.pos.shape[1]:
                 self.gui.inspector.show_history(
                     replay.time[:k], replay.pos[:k, i], replay.vel[:k, i]
@@ -396,6 +486,7 @@ class Viewer:
         self.gui.inspector.update()
         self.gui.controls.sync(frame.config)
         self._show_status(now)
+        self.audience_panel.update(self.gui.status.content, t, series, frame.config)
 
     def _show_status(self, now: float) -> None:
         status = self.session.status()

@@ -18,6 +18,7 @@ from server.api.columnar import (
 from server.api.columnar import window as time_window
 from server.api.deps import LiveDep, SettingsDep, StoreDep
 from server.api.errors import StrictJSONRoute, config_error
+from server.api.guard import published
 from server.api.schemas import (
     ColumnarSeries,
     LiveAgents,
@@ -36,6 +37,7 @@ MAX_STEPS_PER_REQUEST = 10_000
 
 
 @router.get("", response_model=LiveStatus)
+@published
 def live_status(live: LiveDep) -> dict[str, Any]:
     """Playing or paused, time, speed, error, the latest metric sample and the config."""
     snapshot = live.snapshot()

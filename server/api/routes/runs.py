@@ -13,6 +13,7 @@ from server.api.columnar import columns, json_response, split_names, to_json_lis
 from server.api.columnar import window as time_window
 from server.api.deps import ManagerDep, SettingsDep, StoreDep
 from server.api.errors import StrictJSONRoute, config_error
+from server.api.guard import published
 from server.api.schemas import (
     ColumnarSeries,
     RunAccepted,
@@ -87,6 +88,7 @@ def create_run(
 
 
 @router.get("", response_model=RunList)
+@published
 def list_runs(
     request: Request,
     store: StoreDep,
@@ -118,6 +120,7 @@ def _require_results(run: dict[str, Any]) -> None:
 
 
 @router.get("/{run_id}", response_model=RunPublic)
+@published
 def get_run(
     run_id: str, request: Request, store: StoreDep, manager: ManagerDep, settings: SettingsDep
 ) -> dict[str, Any]:
@@ -133,6 +136,7 @@ def get_run(
 
 
 @router.get("/{run_id}/metrics", response_model=ColumnarSeries)
+@published
 def get_metrics(
     run_id: str,
     store: StoreDep,

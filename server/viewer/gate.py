@@ -1,0 +1,269 @@
+"""The viewer's public port: the access model (``server.access``) in front of viser.
+
+viser 1.1.1 serves its page and its websocket on one port with no hook for access control,
+so the viewer runs its viser servers on private loopback ports and this gate listens on the
+public one. For every request it checks, with the same :class:`~server.access.AccessPolicy`
+as the API: the ``Host`` (400), the credentials (401 none, 403 wrong; a ``?token=`` or
+``?join=`` page URL is traded for a cookie by a redirect), and for a websocket the ``Origin``
+(403 unless the page's own). It serves viser's client page itself and relays each admitted
+websocket, frame for frame, to the viser server of the client's role: the presenter's, with
+every control, or the audience's, which has none. A message an audience browser forges can
+therefore reach nothing but the audience's server.
+
+The gate runs its own asyncio loop in a daemon thread (``start``/``stop``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import gzip
+import hmac
+import http
+import logging
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qsl, urlencode, urlsplit
+
+import viser
+import websockets
+from websockets.asyncio.client import connect
+from websockets.asyncio.server import Server, ServerConnection, serve
+from websockets.datastructures import Headers
+from websockets.http11 import Request, Response
+
+from server.access import AccessPolicy, Credentials, Decision, Role, cookie_header
+
+log = logging.getLogger(__name__)
+
+CLIENT_BUILD = Path(viser.__file__).parent / "client" / "build"
+"""viser's self-contained browser client (index.html with its scripts inlined)."""
+
+MAX_MESSAGE_BYTES = 50 * 1024 * 1024
+"""Largest websocket message relayed (viser's own limit)."""
+
+GATE_HEADER = "X-Swarmlab-Gate"
+"""The header carrying the gate's secret to the private viser servers (no browser can set a
+header on a websocket, so a page that finds a private port is still turned away)."""
+
+
+def _headers(request: Request) -> dict[str, str]:
+    return {name.lower(): value for name, value in request.headers.raw_items()}
+
+
+def _query(request: Request) -> list[tuple[str, str]]:
+    return parse_qsl(urlsplit(request.path).query)
+
+
+class ViewerGate:
+    """Access checks and a websocket relay on ``host:port`` in front of private viser ports.
+
+    Args:
+        policy: the access model.
+        host, port: the public address (port 0: any free port; a busy port is an error).
+        upstream: the private loopback port of the viser server for a role.
+        secret: sent to the private servers in :data:`GATE_HEADER` (see :func:`admit_gate_only`).
+    """
+
+    def __init__(
+        self,
+        policy: AccessPolicy,
+        *,
+        host: str,
+        port: int,
+        upstream: Callable[[Role], int],
+        secret: str,
+    ) -> None:
+        self.policy = policy
+        self._secret = secret
+        self._host, self._port = host, port
+        self._upstream = upstream
+        self._files: dict[tuple[str, bool], bytes] = {}
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._stopping: asyncio.Event | None = None
+        self._thread: threading.Thread | None = None
+        self._ready = threading.Event()
+        self._failure: BaseException | None = None
+        self.port = port
+
+    # ---------------------------------------------------------------- lifecycle
+
+    def start(self) -> None:
+        """Bind and serve in a background thread; raises OSError if the port is taken."""
+        self._thread = threading.Thread(target=self._run, name="viewer-gate", daemon=True)
+        self._thread.start()
+        self._ready.wait()
+        if self._failure is not None:
+            raise OSError(f"viewer port {self._port}: {self._failure}") from self._failure
+
+    def stop(self) -> None:
+        """Close every connection and stop serving."""
+        if self._loop is not None and self._stopping is not None:
+            self._loop.call_soon_threadsafe(self._stopping.set)
+        if self._thread is not None:
+            self._thread.join(5.0)
+
+    def _run(self) -> None:
+        try:
+            asyncio.run(self._serve())
+        except BaseException as err:  # reported to start(), which re-raises
+            self._failure = err
+            self._ready.set()
+
+    async def _serve(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._stopping = asyncio.Event()
+        server: Server = await serve(
+            self._relay,
+            self._host,
+            self._port,
+            process_request=self._check,
+            select_subprotocol=_viser_subprotocol,
+            max_size=MAX_MESSAGE_BYTES,
+            compression=None,
+        )
+        self.port = server.sockets[0].getsockname()[1]
+        self._ready.set()
+        async with server:
+            await self._stopping.wait()
+            server.close()
+
+    # ---------------------------------------------------------------- requests
+
+    def decide(self, request: Request) -> Decision:
+        """The role of a request's credentials (the policy's one check)."""
+        credentials = Credentials.from_request(_headers(request), dict(_query(request)))
+        return self.policy.decide(credentials)
+
+    def _check(self, connection: ServerConnection, request: Request) -> Response | None:
+        """Refuse, redirect or serve a page; None lets an admitted websocket handshake go on."""
+        headers = _headers(request)
+        host = headers.get("host")
+        if not self.policy.host_allowed(host):
+            return _text(connection, 400, f"unknown host {host!r} (SWARMLAB_ALLOWED_HOSTS)")
+        query = _query(request)
+        websocket = headers.get("upgrade", "").lower() == "websocket"
+        if not websocket and any(key in ("token", "join") for key, _ in query):
+            return self._trade_for_cookie(connection, request, query)
+        decision = self.decide(request)
+        if not decision.allowed:
+            return _text(connection, decision.status, decision.reason)
+        if websocket:
+            if not self.policy.origin_allowed(headers.get("origin"), host):
+                return _text(connection, 403, "cross-site connection refused (foreign Origin)")
+            return None
+        return self._page(connection, request, "gzip" in headers.get("accept-encoding", ""))
+
+    def _trade_for_cookie(
+        self, connection: ServerConnection, request: Request, query: list[tuple[str, str]]
+    ) -> Response:
+        given = dict(query)
+        credentials = Credentials(token=given.get("token"), join=given.get("join"))
+        cookie = self.policy.url_credential(credentials)
+        if cookie is None:
+            return _text(connection, 403, self.policy.decide(credentials).reason or "refused")
+        rest = urlencode([(k, v) for k, v in query if k not in ("token", "join")])
+        path = urlsplit(request.path).path
+        response = _text(connection, 303, "")
+        response.headers["Location"] = path + (f"?{rest}" if rest else "")
+        response.headers["Set-Cookie"] = cookie_header(*cookie)
+        return response
+
+    def _page(self, connection: ServerConnection, request: Request, use_gzip: bool) -> Response:
+        """A file of viser's client build (index.html for /)."""
+        parts = [p for p in urlsplit(request.path).path.split("/") if p and p != "."]
+        if ".." in parts:
+            return _text(connection, 404, "not found")
+        source = CLIENT_BUILD.joinpath(*parts) if parts else CLIENT_BUILD / "index.html"
+        if not source.is_file():
+            return _text(connection, 404, "not found")
+        key = (str(source), use_gzip)
+        if key not in self._files:
+            data = source.read_bytes()
+            self._files[key] = gzip.compress(data) if use_gzip else data
+        body = self._files[key]
+        html = source.suffix == ".html"
+        kind = "text/html; charset=utf-8" if html else "application/octet-stream"
+        headers = Headers(
+            [
+                ("Content-Type", kind),
+                ("Content-Length", str(len(body))),
+                ("Content-Encoding", "gzip" if use_gzip else "identity"),
+                ("Cache-Control", "no-store"),
+            ]
+        )
+        return Response(200, "OK", headers, body)
+
+    # ---------------------------------------------------------------- the relay
+
+    async def _relay(self, client: ServerConnection) -> None:
+        """Pipe an admitted browser to the viser server of its role until either side closes."""
+        role = self.decide(client.request).role if client.request is not None else None
+        if role is None:  # the credentials were checked in _check; a race with a new token
+            await client.close(1008, "refused")
+            return
+        port = self._upstream(role)
+        protocols = [client.subprotocol] if client.subprotocol else None
+        try:
+            async with connect(
+                f"ws://127.0.0.1:{port}/",
+                subprotocols=protocols,  # type: ignore[arg-type]
+                additional_headers={GATE_HEADER: self._secret},
+                max_size=MAX_MESSAGE_BYTES,
+                compression=None,
+                ping_interval=None,
+            ) as upstream:
+                pumps = [
+                    asyncio.create_task(_pump(client, upstream)),
+                    asyncio.create_task(_pump(upstream, client)),
+                ]
+                await asyncio.wait(pumps, return_when=asyncio.FIRST_COMPLETED)
+                for pump in pumps:
+                    pump.cancel()
+                code = upstream.close_code or client.close_code or 1000
+                reason = upstream.close_reason or ""
+        except (OSError, websockets.exceptions.WebSocketException) as err:
+            log.warning("viewer relay failed: %s", err)
+            code, reason = 1011, "viewer unavailable"
+        await client.close(code if code not in (1005, 1006) else 1000, reason)
+
+
+def admit_gate_only(server: viser.ViserServer, secret: str) -> None:
+    """Close every websocket to ``server`` that does not carry the gate's ``secret``.
+
+    viser 1.1.1 has no public hook for this: the check reads the upgrade request through its
+    websocket server's connection table (pinned version; ``tests/test_access_viewer.py`` fails
+    if that changes). It runs before viser sends the connection anything.
+    """
+    websock = server._websock_server
+    expected = secret.encode()
+
+    async def check(connection: Any) -> None:
+        socket = websock._live_connections.get(connection.client_id)
+        request = getattr(socket, "request", None)
+        given = request.headers.get(GATE_HEADER, "") if request is not None else ""
+        if socket is not None and not hmac.compare_digest(given.encode(), expected):
+            log.warning("refused a connection to a private viewer port (no gate secret)")
+            await socket.close(1008, "connect through the viewer's public port")
+
+    websock.on_client_connect(check)
+
+
+async def _pump(source: ServerConnection | object, target: ServerConnection | object) -> None:
+    """Forward every message of ``source`` to ``target`` (text as text, binary as binary)."""
+    try:
+        async for message in source:  # type: ignore[attr-defined]
+            await target.send(message)  # type: ignore[attr-defined]
+    except websockets.exceptions.ConnectionClosed:
+        pass
+
+
+def _viser_subprotocol(connection: ServerConnection, offered: list[str]) -> str | None:
+    """The client's ``viser-v<version>`` subprotocol (viser checks the version itself)."""
+    return next((p for p in offered if p.startswith("viser-v")), None)
+
+
+def _text(connection: ServerConnection, status: int, text: str) -> Response:
+    response = connection.respond(http.HTTPStatus(status), text + ("\n" if text else ""))
+    return response

@@ -1,0 +1,183 @@
+"""The viewer's side of the access model: the gate on the public port, the private viser
+servers behind it, and what a presenter's and an audience's browser see and can do."""
+
+import asyncio
+import shutil
+import urllib.error
+import urllib.request
+
+import msgspec
+import pytest
+import websockets
+from websockets.asyncio.client import connect
+
+from server.access import AccessPolicy
+from server.live import LiveSession
+from server.viewer import Viewer
+from sim.config import load_config
+from tests.helpers import wait_for
+
+TOKEN = "presenter-secret"
+CODE = "ABC234"
+PROTOCOL = "viser-v1.1.1"
+
+
+@pytest.fixture
+def guarded():
+    """A viewer with a token in force and an audience admitted by join code."""
+    config = load_config(None, {"swarm.nb_agents": 12, "map.enabled": False, "sim.end_time": 600})
+    session = LiveSession(config, speed=1.0)
+    session.start()
+    viewer = Viewer(session, port=0, policy=AccessPolicy(TOKEN, "code", CODE))
+    viewer.start()
+    yield viewer
+    viewer.stop()
+    session.stop()
+
+
+class _NoRedirect(urllib.request.HTTPRedirectHandler):
+    def redirect_request(self, *args, **kwargs):
+        return None
+
+
+def http_get(url, headers=None):
+    """(status, headers) of a GET that follows no redirect."""
+    opener = urllib.request.build_opener(_NoRedirect)
+    try:
+        with opener.open(urllib.request.Request(url, headers=headers or {})) as answer:
+            return answer.status, answer.headers
+    except urllib.error.HTTPError as err:
+        return err.code, err.headers
+
+
+def test_the_page_needs_a_credential_and_trades_a_url_token_for_a_cookie(guarded):
+    url = guarded.url
+    assert http_get(url)[0] == 401
+    assert http_get(url + "/?join=WRONG9")[0] == 403
+    assert http_get(url + "/?token=guess")[0] == 403
+    status, headers = http_get(url + "/?token=" + TOKEN)
+    assert status == 303 and headers["Location"] == "/"
+    assert headers["Set-Cookie"].startswith(f"swarmlab_token={TOKEN};")
+    assert http_get(url, {"Cookie": f"swarmlab_token={TOKEN}"})[0] == 200
+    assert http_get(url, {"Cookie": f"swarmlab_join={CODE}"})[0] == 200
+    assert http_get(url, {"Host": "evil.example", "Cookie": f"swarmlab_join={CODE}"})[0] == 400
+
+
+async def _first_message(url, headers):
+    async with connect(url, subprotocols=[PROTOCOL], additional_headers=headers) as socket:
+        return await asyncio.wait_for(socket.recv(), 20)
+
+
+def ws_url(viewer):
+    return viewer.url.replace("http://", "ws://") + "/"
+
+
+@pytest.mark.parametrize(
+    ("headers", "status"),
+    [
+        ({}, 401),
+        ({"Cookie": "swarmlab_join=WRONG9"}, 403),
+        ({"Cookie": f"swarmlab_token={TOKEN}", "Origin": "http://evil.example"}, 403),
+    ],
+)
+def test_a_websocket_without_credential_or_from_a_foreign_origin_is_refused(
+    guarded, headers, status
+):
+    with pytest.raises(websockets.exceptions.InvalidStatus) as refused:
+        asyncio.run(_first_message(ws_url(guarded), headers))
+    assert refused.value.response.status_code == status
+
+
+def test_the_private_viser_ports_admit_only_the_gate(guarded):
+    private = f"ws://127.0.0.1:{guarded.server.get_port()}/"
+    with pytest.raises(websockets.exceptions.ConnectionClosed) as closed:
+        asyncio.run(_first_message(private, {}))
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+
+
+def client_message(kind, **fields):
+    """A message as viser's browser client encodes it (msgpack with its type name)."""
+    return msgspec.msgpack.encode({"type": kind, **fields})
+
+
+CAMERA = client_message(  # viser counts a client as connected from its first camera report
+    "ViewerCameraMessage",
+    wxyz=[1.0, 0.0, 0.0, 0.0],
+    position=[0.0, -50.0, 30.0],
+    fov=1.0,
+    near=0.01,
+    far=1000.0,
+    image_height=600,
+    image_width=800,
+    look_at=[0.0, 0.0, 0.0],
+    up_direction=[0.0, 0.0, 1.0],
+)
+
+
+async def _send_as(url, headers, message, done):
+    """Connect, report a camera, send ``message``, and stay until ``done()`` or 5 s pass."""
+    async with connect(url, subprotocols=[PROTOCOL], additional_headers=headers) as socket:
+        await asyncio.wait_for(socket.recv(), 20)  # admitted and served
+        await socket.send(CAMERA)
+        await socket.send(message)
+        for _ in range(100):
+            if done():
+                return
+            await asyncio.sleep(0.05)
+
+
+def test_a_forged_control_message_from_the_audience_has_no_effect(guarded):
+    session = guarded.session
+    uuid = guarded.gui.controls.controls["swarm.v_ref"].handles[0]._impl.uuid
+    before = session.config.swarm.v_ref
+
+    def forged(value):
+        return client_message("GuiUpdateMessage", uuid=uuid, updates={"value": value})
+
+    audience = {"Origin": guarded.url, "Cookie": f"swarmlab_join={CODE}"}
+    changed = lambda: session.config.swarm.v_ref != before  # noqa: E731
+    asyncio.run(_send_as(ws_url(guarded), audience, forged(before + 2.0), changed))
+    assert session.config.swarm.v_ref == before
+    presenter = {"Origin": guarded.url, "Cookie": f"swarmlab_token={TOKEN}"}
+    asyncio.run(_send_as(ws_url(guarded), presenter, forged(before + 1.0), changed))
+    assert wait_for(lambda: session.config.swarm.v_ref == before + 1.0)  # the same, as presenter
+
+
+def test_an_exposed_viewer_needs_a_policy():
+    config = load_config(None, {"swarm.nb_agents": 2, "map.enabled": False})
+    with pytest.raises(ValueError, match="access policy"):
+        Viewer(LiveSession(config), host="0.0.0.0", port=0)
+
+
+CHROMIUM = "/usr/bin/chromium"
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
+def test_an_audience_page_shows_no_controls_and_the_presenter_page_does(guarded):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(
+            executable_path=CHROMIUM,
+            headless=True,
+            args=[
+                "--no-sandbox",
+                "--use-angle=swiftshader",
+                "--enable-unsafe-swiftshader",
+                "--disable-background-networking",
+            ],
+        )
+        try:
+            audience = browser.new_context().new_page()
+            audience.goto(f"{guarded.url}/?join={CODE}")
+            audience.get_by_text("You are watching", exact=False).wait_for(timeout=30_000)
+            assert audience.url.endswith("/")  # the code left the address bar for a cookie
+            for name in ("Reset", "Pause", "Apply and restart", "Save live run to the store"):
+                assert audience.get_by_role("button", name=name).count() == 0, name
+            presenter = browser.new_context().new_page()
+            presenter.goto(f"{guarded.url}/?token={TOKEN}")
+            presenter.get_by_role("button", name="Reset").wait_for(timeout=30_000)
+            presenter.get_by_role("button", name="Pause").click()
+            assert wait_for(lambda: not guarded.session.status()["playing"])
+        finally:
+            browser.close()
