@@ -10,6 +10,12 @@ Faults: a worker that dies (killed, out of memory) marks its run ``failed`` and 
 diverging simulation ends ``failed`` with the engine's reason and keeps its samples up to the
 divergence. Cancelling sets the worker's cancel event; the engine stops between two steps.
 
+Limits: a run past ``settings.max_run_wall_seconds`` of wall time is stopped by its worker
+between two steps and ends ``failed`` with its samples so far; a worker still busy
+``WALL_GRACE_SECONDS`` later (stuck in one step or in its set-up) is killed. A result that would
+take the store past its quota (:class:`~server.store.StoreFull`) is stored as a ``failed`` run
+without series or trajectory, with the reason.
+
 Shutdown: running runs are asked to stop, get ``settings.shutdown_grace`` seconds, and end
 ``interrupted`` (with their samples so far); queued runs stay queued in the store and start
 again with the next server. At start-up, runs the store still lists as ``running`` (the
@@ -26,15 +32,15 @@ import signal
 import threading
 import time
 from collections import deque
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 from multiprocessing.synchronize import Event
 from typing import Any
 
 from server.settings import Settings
-from server.store import NewRun, RunResult, RunStore, new_run_id
+from server.store import NewRun, RunResult, RunStore, StoreFull, new_run_id
 from sim.config import Config, ConfigError, validate_config
 from sim.parallel import set_threads
 from sim.simulation import Simulation, SimulationDiverged
@@ -43,6 +49,9 @@ log = logging.getLogger(__name__)
 
 POLL_SECONDS = 0.2
 """How often a dispatcher checks that its worker is alive while waiting for messages."""
+
+WALL_GRACE_SECONDS = 30.0
+"""Time a worker gets to stop a run past its wall-time limit before it is killed [s]."""
 
 
 class QueueFull(RuntimeError):
@@ -67,7 +76,14 @@ def check_limits(config: Config, settings: Settings) -> None:
             f"sim.end_time: {config.sim.end_time:g} s exceeds this server's limit of "
             f"{settings.max_end_time:g} s (SWARMLAB_MAX_END_TIME)"
         )
-    samples = config.sim.n_steps // config.sim.steps_per_sample + 1
+    steps = config.sim.n_steps
+    if steps > settings.max_steps:
+        problems.append(
+            f"sim.dt: {steps} steps (sim.end_time {config.sim.end_time:g} s / sim.dt "
+            f"{config.sim.dt:g} s) exceed this server's limit of {settings.max_steps} steps "
+            "per run (SWARMLAB_MAX_STEPS); raise sim.dt or shorten sim.end_time"
+        )
+    samples = steps // config.sim.steps_per_sample + 1
     if samples > settings.max_samples:
         problems.append(
             f"sim.sample_period: {samples} samples exceed this server's limit of "
@@ -91,9 +107,14 @@ def worker_threads(workers: int) -> int:
     return max(1, (os.cpu_count() or 1) // workers)
 
 
-def _worker_main(conn: Connection, cancel: Event, threads: int) -> None:
+def wall_time_reason(limit: float) -> str:
+    """Why a run stopped at its wall-time limit of ``limit`` seconds."""
+    return f"stopped after {limit:g} s of wall time (SWARMLAB_MAX_RUN_WALL_SECONDS)"
+
+
+def _worker_main(conn: Connection, cancel: Event, threads: int, max_wall_seconds: float) -> None:
     """Body of a worker process: run the configs received on ``conn`` until ``None``, each on
-    ``threads`` kernel threads."""
+    ``threads`` kernel threads and for at most ``max_wall_seconds`` of wall time."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     set_threads(threads)
     while True:
@@ -104,13 +125,32 @@ def _worker_main(conn: Connection, cancel: Event, threads: int) -> None:
         if task is None:
             return
         run_id, config_data = task
-        conn.send(("result", run_id, execute_run(conn, run_id, config_data, cancel)))
+        result = execute_run(conn, run_id, config_data, cancel, max_wall_seconds=max_wall_seconds)
+        conn.send(("result", run_id, result))
 
 
 def execute_run(
-    conn: Connection | None, run_id: str, config_data: Mapping[str, Any], cancel: Event
+    conn: Connection | None,
+    run_id: str,
+    config_data: Mapping[str, Any],
+    cancel: Event,
+    *,
+    max_wall_seconds: float = math.inf,
+    clock: Callable[[], float] = time.monotonic,
 ) -> RunResult:
-    """Run one config to its end (or to a cancel) and pack the result; never raises."""
+    """Run one config to its end (or to a cancel) and pack the result; never raises.
+
+    Past ``max_wall_seconds`` on ``clock`` [s], counted from the call (set-up included), the
+    run stops between two steps and ends ``failed`` with its samples so far.
+    """
+    deadline = clock() + max_wall_seconds
+    out_of_time = False
+
+    def stop() -> bool:
+        nonlocal out_of_time
+        out_of_time = clock() > deadline
+        return out_of_time or cancel.is_set()
+
     try:
         simulation = Simulation(validate_config(config_data))
     except Exception as err:
@@ -122,12 +162,16 @@ def execute_run(
 
     start = time.perf_counter()
     try:
-        record = simulation.run(progress=progress, cancel=cancel.is_set)
+        record = simulation.run(progress=progress, cancel=stop)
     except SimulationDiverged as err:
         record = simulation.record(status="failed", wall_seconds=time.perf_counter() - start)
         return RunResult.from_record(record, status="failed", error=str(err))
     except Exception as err:
         return RunResult.failure(f"{type(err).__name__}: {err}")
+    if out_of_time:
+        return RunResult.from_record(
+            record, status="failed", error=wall_time_reason(max_wall_seconds)
+        )
     return RunResult.from_record(record)
 
 
@@ -151,12 +195,17 @@ class RunManager:
 
     Args:
         store: where runs and results live.
-        settings: ``workers``, ``max_queued`` and ``shutdown_grace`` are read.
+        settings: ``workers``, ``max_queued``, ``max_run_wall_seconds`` and ``shutdown_grace``
+            are read.
+        wall_grace: seconds a worker gets, past a run's wall-time limit, before it is killed.
     """
 
-    def __init__(self, store: RunStore, settings: Settings) -> None:
+    def __init__(
+        self, store: RunStore, settings: Settings, *, wall_grace: float = WALL_GRACE_SECONDS
+    ) -> None:
         self.store = store
         self.settings = settings
+        self.wall_grace = wall_grace
         self._ctx = mp.get_context("spawn")
         self._cond = threading.Condition()
         self._queue: deque[str] = deque()
@@ -213,7 +262,12 @@ class RunManager:
         preset: str | None = None,
         overrides: Mapping[str, Any] | None = None,
     ) -> str:
-        """Queue a run; return its id. Raises :class:`QueueFull` when the queue is full."""
+        """Queue a run; return its id.
+
+        Raises :class:`QueueFull` when the queue is full, :class:`StoreFull` when the store's
+        results already fill its quota.
+        """
+        self.store.ensure_room()
         with self._cond:
             if len(self._queue) >= self.settings.max_queued or self._closing:
                 raise QueueFull(self.retry_after())
@@ -313,10 +367,10 @@ class RunManager:
         log.info("run started", extra={"run_id": run_id, "worker": slot.index})
         started = time.monotonic()
         slot.conn.send((run_id, run["config"]))
-        result = self._await_result(slot, run_id)
+        result = self._await_result(slot, run_id, started)
         if slot.interrupt:
             result.status, result.error = "interrupted", "the server shut down during the run"
-        self.store.finish(run_id, result)
+        result = self._finish(run_id, result)
         self._durations.append(time.monotonic() - started)
         log.info(
             "run ended",
@@ -328,12 +382,32 @@ class RunManager:
             },
         )
 
-    def _await_result(self, slot: _Slot, run_id: str) -> RunResult:
+    def _finish(self, run_id: str, result: RunResult) -> RunResult:
+        """Store a result and return it; one past the store's quota is stored as a ``failed``
+        run without series or trajectory, and that is returned."""
+        try:
+            self.store.finish(run_id, result)
+        except StoreFull as err:
+            result = replace(
+                result, status="failed", error=str(err), series_blob=None, trajectory_blob=None
+            )
+            self.store.finish(run_id, result)
+        return result
+
+    def _await_result(self, slot: _Slot, run_id: str, started: float) -> RunResult:
+        """The worker's result for ``run_id``, sent at ``started`` (``time.monotonic()``), or a
+        failure when the worker dies, outlives the wall-time limit or the server shuts down."""
         assert slot.conn is not None and slot.process is not None
+        kill_at = started + self.settings.max_run_wall_seconds + self.wall_grace
         while True:
             if self._closing and time.monotonic() - self._closed_at > self.settings.shutdown_grace:
                 self._stop_worker(slot, kill=True)
                 return RunResult.failure("the server shut down during the run")
+            if time.monotonic() > kill_at:
+                self._stop_worker(slot, kill=True)
+                log.warning("worker killed past the wall-time limit", extra={"run_id": run_id})
+                reason = wall_time_reason(self.settings.max_run_wall_seconds)
+                return RunResult.failure(f"{reason}; the worker did not stop and was killed")
             try:
                 message = slot.conn.recv() if slot.conn.poll(POLL_SECONDS) else None
                 pipe_open = True
@@ -361,7 +435,12 @@ class RunManager:
         parent, child = self._ctx.Pipe()
         process = self._ctx.Process(
             target=_worker_main,
-            args=(child, slot.cancel, worker_threads(len(self._slots))),
+            args=(
+                child,
+                slot.cancel,
+                worker_threads(len(self._slots)),
+                self.settings.max_run_wall_seconds,
+            ),
             name=f"swarmlab-worker-{slot.index}",
             daemon=True,
         )

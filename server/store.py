@@ -7,10 +7,18 @@ Tables (schema version in ``PRAGMA user_version``; ``MIGRATIONS[k]`` upgrades k 
 - ``series``: the metric time series of a run, one compressed npz blob (``time`` and one
   array per series of ``sim.metrics.METRIC_NAMES``).
 - ``trajectories``: positions, velocities and colours, one compressed npz blob laid out as
-  ``trajectory.npz`` of ``swarmlab run --out``.
+  ``trajectory.npz`` of ``swarmlab run --out`` (the same arrays; only the zip's timestamps
+  differ), so an export streams it as it is (:meth:`RunStore.open_trajectory_file`).
 
 Each thread gets its own connection, so readers never wait for the writer (WAL). Listing uses
 indexes on creation time, status, algorithm and preset, with limit/offset pagination.
+
+Large trajectories are read without loading them whole: a blob is opened as a file
+(``sqlite3.Connection.blobopen``) and :class:`StoredTrajectory` decompresses its frames as a
+stream, keeping only the frames asked for.
+
+Quota: with ``max_bytes``, a result that would take the series and trajectory blobs past it is
+refused with :class:`StoreFull`.
 """
 
 from __future__ import annotations
@@ -22,9 +30,11 @@ import sqlite3
 import threading
 import time
 import uuid
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import TracebackType
 from typing import Any
 
 import numpy as np
@@ -89,8 +99,31 @@ LIST_COLUMNS = (
 )
 
 
+READ_BUFFER_BYTES = 1 << 20
+"""Buffer of a blob opened as a file, and chunk of a streamed export [bytes]."""
+
+LARGEST_LISTED = 3
+"""Runs named, largest first, in the message of :class:`StoreFull`."""
+
+
 class StoreError(RuntimeError):
     """The database cannot be used (for instance, its schema is newer than this code)."""
+
+
+class StoreFull(RuntimeError):
+    """A result would take the store's results past its quota.
+
+    The message gives the quota, the current size, the size asked for and the largest runs to
+    delete.
+    """
+
+    def __init__(self, used: int, needed: int, quota: int, largest: list[str]) -> None:
+        self.used, self.needed, self.quota = used, needed, quota
+        super().__init__(
+            f"the run store is full: its results take {used:,} bytes of its {quota:,} byte "
+            f"quota (SWARMLAB_MAX_STORE_BYTES) and this needs {needed:,} more; delete runs with "
+            f"DELETE /api/runs/{{id}}; largest: {', '.join(largest) or 'none'}"
+        )
 
 
 @dataclass
@@ -136,6 +169,11 @@ class RunResult:
             ),
         )
 
+    @property
+    def blob_bytes(self) -> int:
+        """Size of the series and trajectory blobs [bytes]."""
+        return sum(len(blob) for blob in (self.series_blob, self.trajectory_blob) if blob)
+
 
 @dataclass
 class NewRun:
@@ -149,15 +187,114 @@ class NewRun:
     status: str = "queued"
 
 
+class BlobFile(io.RawIOBase):
+    """One stored blob as a read-only, seekable file, on a connection of its own holding a read
+    snapshot (WAL): the blob stays readable while other threads write or delete the run.
+
+    Closing the file closes the connection. It may be read from any thread, one at a time.
+    """
+
+    def __init__(self, conn: sqlite3.Connection, blob: sqlite3.Blob) -> None:
+        super().__init__()
+        self._conn = conn
+        self._blob = blob
+        self.size = len(blob)
+        """Length of the blob [bytes]."""
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        data = self._blob.read(len(buffer))
+        buffer[: len(data)] = data
+        return len(data)
+
+    def seek(self, offset: int, whence: int = io.SEEK_SET) -> int:
+        self._blob.seek(offset, whence)
+        return self._blob.tell()
+
+    def tell(self) -> int:
+        return self._blob.tell()
+
+    def close(self) -> None:
+        if not self.closed:
+            self._blob.close()
+            self._conn.close()
+        super().close()
+
+
+class StoredTrajectory:
+    """A stored trajectory npz read lazily: ``time`` and ``colours`` whole, frames of ``pos``
+    and ``vel`` on demand (:meth:`frames_of`). A context manager; closing closes the blob.
+
+    Attributes:
+        time: (T,) sample times [s]; ``time[:frames]`` are those of the recorded frames.
+        colours: (N,) colour index of each agent.
+        frames: number of recorded frames (0 when trajectories were off).
+        agents: number of agents N.
+    """
+
+    def __init__(self, file: BlobFile) -> None:
+        self._file = file
+        self._zip = zipfile.ZipFile(io.BufferedReader(file, READ_BUFFER_BYTES))
+        self.time = self._whole("time")
+        self.colours = self._whole("colours")
+        with self._zip.open("pos.npy") as member:
+            shape = _npy_header(member)[0]
+        self.frames, self.agents = int(shape[0]), int(shape[1])
+
+    def _whole(self, name: str) -> npt.NDArray[Any]:
+        with self._zip.open(f"{name}.npy") as member:
+            return np.lib.format.read_array(member)
+
+    def frames_of(self, name: str, index: npt.NDArray[np.intp]) -> npt.NDArray[Any]:
+        """Frames ``index`` (ascending) of ``pos`` or ``vel``: (len(index), N, 3).
+
+        The member is decompressed once, front to back, one frame [N x 3 x 8 bytes] in memory
+        at a time beside the result.
+        """
+        with self._zip.open(f"{name}.npy") as member:
+            shape, fortran_order, dtype = _npy_header(member)
+            if fortran_order:  # not written by this store: load it whole
+                member.seek(0)
+                return np.lib.format.read_array(member)[index]
+            start = member.tell()
+            frame_shape = tuple(shape[1:])
+            frame_bytes = dtype.itemsize * math.prod(frame_shape)
+            out = np.empty((len(index), *frame_shape), dtype)
+            for k, frame in enumerate(index):
+                member.seek(start + int(frame) * frame_bytes)
+                out[k] = np.frombuffer(member.read(frame_bytes), dtype).reshape(frame_shape)
+            return out
+
+    def close(self) -> None:
+        """Close the zip and the blob."""
+        self._zip.close()
+        self._file.close()
+
+    def __enter__(self) -> StoredTrajectory:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, err: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
 class RunStore:
     """Runs in one SQLite file; safe to use from many threads.
 
     Args:
         path: the database file (created with its folder if missing).
+        max_bytes: quota of the results (series and trajectory blobs) [bytes]; None: none.
     """
 
-    def __init__(self, path: Path | str) -> None:
+    def __init__(self, path: Path | str, *, max_bytes: int | None = None) -> None:
         self.path = Path(path)
+        self.max_bytes = max_bytes
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._local = threading.local()
         self._all: list[sqlite3.Connection] = []
@@ -166,15 +303,19 @@ class RunStore:
 
     # ------------------------------------------------------------------ connections
 
+    def _connect(self) -> sqlite3.Connection:
+        conn = sqlite3.connect(
+            self.path, timeout=30.0, isolation_level=None, check_same_thread=False
+        )
+        conn.row_factory = sqlite3.Row
+        conn.execute("PRAGMA foreign_keys = ON")
+        conn.execute("PRAGMA synchronous = NORMAL")
+        return conn
+
     def _conn(self) -> sqlite3.Connection:
         conn = getattr(self._local, "conn", None)
         if conn is None:
-            conn = sqlite3.connect(
-                self.path, timeout=30.0, isolation_level=None, check_same_thread=False
-            )
-            conn.row_factory = sqlite3.Row
-            conn.execute("PRAGMA foreign_keys = ON")
-            conn.execute("PRAGMA synchronous = NORMAL")
+            conn = self._connect()
             self._local.conn = conn
             with self._lock:
                 self._all.append(conn)
@@ -250,10 +391,16 @@ class RunStore:
         )
 
     def finish(self, run_id: str, result: RunResult) -> None:
-        """Store the results of a run and its final status, atomically."""
+        """Store the results of a run and its final status, atomically.
+
+        Raises :class:`StoreFull` (and stores nothing) when the result's blobs would take the
+        store past its quota.
+        """
         conn = self._conn()
         conn.execute("BEGIN IMMEDIATE")
         try:
+            if result.blob_bytes:
+                self._check_quota(conn, result.blob_bytes, replacing=run_id)
             conn.execute(
                 "UPDATE runs SET status = ?, error = ?, finished_at = ?, "
                 "progress = COALESCE(?, progress), "
@@ -286,6 +433,51 @@ class RunStore:
         except BaseException:
             conn.execute("ROLLBACK")
             raise
+
+    def ensure_room(self, needed: int = 1) -> None:
+        """Raise :class:`StoreFull` unless ``needed`` more bytes of results fit in the quota."""
+        self._check_quota(self._conn(), needed)
+
+    def _check_quota(
+        self, conn: sqlite3.Connection, needed: int, *, replacing: str | None = None
+    ) -> None:
+        """Raise :class:`StoreFull` if ``needed`` bytes more (the blobs of run ``replacing``
+        not counted) pass the quota."""
+        if self.max_bytes is None:
+            return
+        used = self.results_bytes(conn, excluding=replacing)
+        if used + needed > self.max_bytes:
+            raise StoreFull(used, needed, self.max_bytes, self.largest_runs(conn))
+
+    def results_bytes(
+        self, conn: sqlite3.Connection | None = None, *, excluding: str | None = None
+    ) -> int:
+        """Total size of the stored series and trajectory blobs [bytes], without run
+        ``excluding``'s."""
+        total = 0
+        for table in ("series", "trajectories"):
+            row = (conn or self._conn()).execute(
+                f"SELECT COALESCE(SUM(length(data)), 0) FROM {table} WHERE run_id IS NOT ?",
+                (excluding,),
+            )
+            total += int(row.fetchone()[0])
+        return total
+
+    def largest_runs(
+        self, conn: sqlite3.Connection | None = None, limit: int = LARGEST_LISTED
+    ) -> list[str]:
+        """Ids of the ``limit`` runs with the largest results, largest first."""
+        rows = (
+            (conn or self._conn())
+            .execute(
+                "SELECT run_id FROM (SELECT run_id, length(data) AS size FROM series "
+                "UNION ALL SELECT run_id, length(data) FROM trajectories) "
+                "GROUP BY run_id ORDER BY SUM(size) DESC LIMIT ?",
+                (limit,),
+            )
+            .fetchall()
+        )
+        return [row[0] for row in rows]
 
     def delete(self, run_id: str) -> bool:
         """Delete a run and its results; False if there was none."""
@@ -360,6 +552,33 @@ class RunStore:
         """``time``, ``pos`` (T, N, 3), ``vel`` (T, N, 3) and ``colours`` (N,), or None."""
         return self._blob("trajectories", run_id)
 
+    def open_trajectory_file(self, run_id: str) -> BlobFile | None:
+        """The stored trajectory npz of a run as a file (close it), or None."""
+        conn = self._connect()
+        try:
+            conn.execute("BEGIN")  # one read snapshot for the look-up and every read
+            row = conn.execute(
+                "SELECT rowid FROM trajectories WHERE run_id = ?", (run_id,)
+            ).fetchone()
+            if row is None:
+                conn.close()
+                return None
+            return BlobFile(conn, conn.blobopen("trajectories", "data", row[0], readonly=True))
+        except BaseException:
+            conn.close()
+            raise
+
+    def open_trajectory(self, run_id: str) -> StoredTrajectory | None:
+        """The stored trajectory of a run, read lazily (close it), or None."""
+        file = self.open_trajectory_file(run_id)
+        if file is None:
+            return None
+        try:
+            return StoredTrajectory(file)
+        except BaseException:
+            file.close()
+            raise
+
     def _blob(self, table: str, run_id: str) -> dict[str, npt.NDArray[Any]] | None:
         row = (
             self._conn().execute(f"SELECT data FROM {table} WHERE run_id = ?", (run_id,)).fetchone()
@@ -369,11 +588,15 @@ class RunStore:
         with np.load(io.BytesIO(row[0])) as data:
             return {name: data[name] for name in data.files}
 
-    def load_record(self, run_id: str) -> RunRecord:
-        """The run rebuilt as a :class:`RunRecord`; KeyError when it has no results."""
+    def load_record(self, run_id: str, *, with_trajectory: bool = True) -> RunRecord:
+        """The run rebuilt as a :class:`RunRecord`; KeyError when it has no results.
+
+        ``with_trajectory=False`` leaves ``pos`` and ``vel`` empty, (0, N, 3), and reads none
+        of their frames.
+        """
         run = self.get(run_id)
         series = self.series(run_id)
-        trajectory = self.trajectory(run_id)
+        trajectory = self.trajectory(run_id) if with_trajectory else self._no_frames(run_id)
         if run is None or series is None or trajectory is None:
             raise KeyError(f"no run {run_id!r} with results")
         time_ = series.pop("time")
@@ -392,18 +615,41 @@ class RunStore:
             version=run["version"] or "",
         )
 
+    def _no_frames(self, run_id: str) -> dict[str, npt.NDArray[Any]] | None:
+        """A run's colours with empty ``pos`` and ``vel`` (0, N, 3), or None."""
+        trajectory = self.open_trajectory(run_id)
+        if trajectory is None:
+            return None
+        with trajectory:
+            empty = np.zeros((0, trajectory.agents, 3))
+            return {"colours": trajectory.colours, "pos": empty, "vel": empty.copy()}
+
     def save_record(self, record: RunRecord, *, source: str = "live") -> str:
         """Store a record made outside the run manager (the live simulation) as a ``done``
-        run; return its id."""
+        run; return its id. Raises :class:`StoreFull` (storing nothing) past the quota."""
         run_id = new_run_id()
+        result = RunResult.from_record(record, status="done")
         self.create(NewRun(run_id, record.config, source=source, status="running"))
-        self.finish(run_id, RunResult.from_record(record, status="done"))
+        try:
+            self.finish(run_id, result)
+        except StoreFull:
+            self.delete(run_id)
+            raise
         return run_id
 
 
 def new_run_id() -> str:
     """A fresh run id (32 hex digits)."""
     return uuid.uuid4().hex
+
+
+def _npy_header(stream: Any) -> tuple[tuple[int, ...], bool, np.dtype[Any]]:
+    """Read the header of a .npy stream: shape, Fortran order, dtype; the stream is left at
+    the first byte of data."""
+    major, _ = np.lib.format.read_magic(stream)
+    if major == 1:
+        return np.lib.format.read_array_header_1_0(stream)
+    return np.lib.format.read_array_header_2_0(stream)
 
 
 def _npz(**arrays: npt.NDArray[Any]) -> bytes:

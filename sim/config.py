@@ -37,10 +37,15 @@ class ConfigError(ValueError):
     """A configuration problem; the message names the field (``swarm.nb_agents: ...``)."""
 
 
+MIN_DT = 1e-6
+"""Shortest step accepted [s]: with end_time <= 86,400 s and sample_period <= 3600 s it keeps
+``end_time / dt`` and ``sample_period / dt`` below 1e11, so counting steps never overflows."""
+
+
 class TimeParams(FrozenModel):
     """Time keeping (spec §4.1). The loop runs ``round(end_time / dt)`` steps of ``dt``."""
 
-    dt: float = param(0.01, "Simulation step", unit="s", gt=0, le=0.1)
+    dt: float = param(0.01, "Simulation step", unit="s", ge=MIN_DT, le=0.1)
     end_time: float = param(120.0, "Simulated duration", unit="s", gt=0, le=86_400)
     seed: int = param(5, "Random seed (initial positions, noise, random maps)", ge=0, le=2**32 - 1)
     sample_period: float = param(0.1, "Period of recorded samples", unit="s", gt=0, le=3600)

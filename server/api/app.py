@@ -50,7 +50,7 @@ def create_app(
     """
     settings = settings or Settings()
     policy = policy or AccessPolicy.from_settings(settings)
-    store = RunStore(settings.db_path)
+    store = RunStore(settings.db_path, max_bytes=settings.max_store_bytes)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

@@ -13,6 +13,13 @@ from fastapi import Response
 
 from sim.metrics import METRIC_NAMES
 
+JSON_NUMBER_BYTES = 25
+"""Most bytes a number takes in this API's JSON, its comma included: a float64's shortest
+repr is at most 24 characters (``-1.2345678901234567e-308``), an int64's 20, ``null`` 4."""
+
+JSON_OBJECT_BYTES = 64
+"""Bound on the keys and brackets of a trajectory object [bytes]."""
+
 
 def window(
     time: npt.NDArray[np.float64],
@@ -69,6 +76,20 @@ def split_names(values: list[str] | None) -> list[str]:
         return list(METRIC_NAMES)
     names = [part.strip() for value in values for part in value.split(",") if part.strip()]
     return names or list(METRIC_NAMES)
+
+
+def trajectory_json_bytes(frames: int, agents: int) -> int:
+    """An upper bound on the size of a trajectory response [bytes] of ``frames`` samples of
+    ``agents`` agents: per frame its time and two (agents, 3) arrays, then the colours."""
+    vector = 3 * JSON_NUMBER_BYTES + 3  # "[x,y,z],"
+    frame = JSON_NUMBER_BYTES + 2 * (agents * vector + 3)
+    return frames * frame + agents * JSON_NUMBER_BYTES + JSON_OBJECT_BYTES
+
+
+def frames_within(limit: int, agents: int) -> int:
+    """The most frames of ``agents`` agents whose trajectory response fits ``limit`` bytes."""
+    fixed = trajectory_json_bytes(0, agents)
+    return max(0, (limit - fixed) // (trajectory_json_bytes(1, agents) - fixed))
 
 
 def json_response(content: Any, *, status_code: int = 200) -> Response:

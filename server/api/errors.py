@@ -1,5 +1,8 @@
 """Error answers: every bad input is a 422 naming the field and the reason, never a 500.
 
+A store past its quota (:class:`~server.store.StoreFull`, from any route) is a 507 whose
+``detail`` gives the quota, the current size and the runs to delete.
+
 Body of a 422: ``{"detail": [{"loc": [...], "field": "sim.end_time", "msg": "...", "type":
 "..."}]}``, the shape FastAPI uses, plus ``field``, the dotted path inside the request part
 (body, query or path) named by ``loc[0]``. The offending input is not echoed (it may be huge
@@ -19,6 +22,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.routing import APIRoute
 
+from server.store import StoreFull
 from sim.config import ConfigError
 
 log = logging.getLogger(__name__)
@@ -100,12 +104,19 @@ async def _validation_handler(request: Request, exc: Exception) -> JSONResponse:
     return JSONResponse({"detail": detail}, status_code=422)
 
 
+async def _store_full_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StoreFull)
+    return JSONResponse({"detail": str(exc)}, status_code=507)
+
+
 async def _unexpected_handler(request: Request, exc: Exception) -> JSONResponse:
     log.exception("unhandled error", extra={"path": request.url.path})
     return JSONResponse({"detail": "internal server error"}, status_code=500)
 
 
 def install_error_handlers(app: FastAPI) -> None:
-    """422 for every validation problem; a logged, generic 500 for anything unexpected."""
+    """422 for every validation problem, 507 for a full store; a logged, generic 500 for
+    anything unexpected."""
     app.add_exception_handler(RequestValidationError, _validation_handler)
+    app.add_exception_handler(StoreFull, _store_full_handler)
     app.add_exception_handler(Exception, _unexpected_handler)

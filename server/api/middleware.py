@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from typing import Any
@@ -16,7 +17,12 @@ class _BodyTooLarge(Exception):
 
 
 class BodyLimitMiddleware:
-    """Answer 413 to a request whose body exceeds ``max_bytes`` (declared or streamed)."""
+    """Answer 413 to a request whose body exceeds ``max_bytes`` (declared or streamed).
+
+    A streamed (chunked) body is counted as the app reads it; past the limit the 413 is sent
+    at once, the app's read fails, and whatever the app answers to that failure (FastAPI
+    makes it a 400) is dropped.
+    """
 
     def __init__(self, app: ASGIApp, max_bytes: int) -> None:
         self.app = app
@@ -31,27 +37,29 @@ class BodyLimitMiddleware:
             await _too_large(send, self.max_bytes)
             return
         received = 0
-        started = False
+        started = refused = False
 
         async def limited_receive() -> Message:
-            nonlocal received
+            nonlocal received, refused
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > self.max_bytes:
+                    if not started and not refused:
+                        await _too_large(send, self.max_bytes)
+                        refused = True
                     raise _BodyTooLarge
             return message
 
         async def tracking_send(message: Message) -> None:
             nonlocal started
+            if refused:
+                return
             started = started or message["type"] == "http.response.start"
             await send(message)
 
-        try:
+        with contextlib.suppress(_BodyTooLarge):  # answered 413, or the app answered first
             await self.app(scope, limited_receive, tracking_send)
-        except _BodyTooLarge:
-            if not started:
-                await _too_large(send, self.max_bytes)
 
 
 async def _too_large(send: Send, limit: int) -> None:

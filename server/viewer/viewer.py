@@ -36,6 +36,7 @@ import viser
 
 from server.access import AccessPolicy, Role, is_loopback
 from server.live import LiveSession
+from server.store import StoreFull
 from server.viewer.audience import AudiencePanel
 from server.viewer.gate import ViewerGate, admit_gate_only
 from server.viewer.gui import Gui, build_gui
@@ -250,7 +251,11 @@ class Viewer:
         """Save the live run so far to the store; returns its run id."""
         if self.store is None:
             return None
-        run_id = self.store.save_record(self.session.record())
+        try:
+            run_id = self.store.save_record(self.session.record())
+        except StoreFull as err:
+            self.notify(client, str(err), title="The run store is full")
+            return None
         self.notify(client, f"Saved as run {run_id}.", title="Saved", colour="green")
         return run_id
 

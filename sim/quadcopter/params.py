@@ -135,9 +135,9 @@ class QuadcopterParams(FrozenModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> QuadcopterParams:
-        if self.J_x * self.J_z - self.J_xz**2 <= 0:
+        if self.J_x * self.J_z - self.J_xz * self.J_xz <= 0:  # x * x: inf, never OverflowError
             raise ValueError("J_x J_z - J_xz² must be positive (a physical inertia)")
-        if self.start == "hover" and self.A_z == self.omega_n_vd**2 * self.mass:
+        if self.start == "hover" and self.A_z == self.omega_n_vd * self.omega_n_vd * self.mass:
             raise ValueError(
                 "start 'hover' needs a down-speed integrator: ki_vd = A_z - omega_n_vd² mass is 0"
             )

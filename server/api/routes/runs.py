@@ -3,13 +3,23 @@
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
+from fastapi.responses import StreamingResponse
 
-from server.api.columnar import columns, json_response, split_names, to_json_list, unknown_series
+from server.api.columnar import (
+    columns,
+    frames_within,
+    json_response,
+    split_names,
+    to_json_list,
+    trajectory_json_bytes,
+    unknown_series,
+)
 from server.api.columnar import window as time_window
 from server.api.deps import ManagerDep, SettingsDep, StoreDep
 from server.api.errors import StrictJSONRoute, config_error
@@ -27,7 +37,7 @@ from server.api.schemas import (
 from server.export import write_run_folder
 from server.runs import QueueFull, check_limits
 from server.settings import Settings
-from server.store import FINAL_STATUSES
+from server.store import FINAL_STATUSES, READ_BUFFER_BYTES, BlobFile
 from sim.config import Config, ConfigError, apply_overrides, load_config, validate_config
 
 router = APIRouter(prefix="/api/runs", tags=["runs"], route_class=StrictJSONRoute)
@@ -75,7 +85,8 @@ def create_run(
 ) -> RunAccepted:
     """Queue a run from a preset plus overrides, or from a full config; it runs in a worker.
 
-    429 with ``Retry-After`` when the queue is full.
+    429 with ``Retry-After`` when the queue is full; 507 when the store's results fill its
+    quota.
     """
     config = resolve_config(body, settings)
     try:
@@ -168,29 +179,61 @@ def get_metrics(
     return json_response(columns(data, names, index))
 
 
-@router.get("/{run_id}/trajectory", response_model=Trajectory)
+@router.get(
+    "/{run_id}/trajectory",
+    response_model=Trajectory,
+    responses={
+        413: {
+            "description": "Past SWARMLAB_MAX_RESPONSE_BYTES; the detail names the "
+            "largest max_frames that fits"
+        }
+    },
+)
 def get_trajectory(
     run_id: str,
     store: StoreDep,
+    settings: SettingsDep,
     max_frames: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
     t_min: TimeBound = None,
     t_max: TimeBound = None,
 ) -> Response:
-    """Sampled positions and velocities (NED), thinned to ``max_frames`` samples on request."""
+    """Sampled positions and velocities (NED), thinned to ``max_frames`` samples on request.
+
+    413 when the answer would pass the server's response limit: the detail names the largest
+    ``max_frames`` that fits and the NPZ export, which has no limit.
+    """
     run = _get(store, run_id)
     _require_results(run)
-    data = store.trajectory(run_id)
-    if data is None:
+    trajectory = store.open_trajectory(run_id)
+    if trajectory is None:
         raise HTTPException(404, f"run {run_id} has no trajectory ({run['status']})")
-    time = data["time"][: len(data["pos"])]
-    index = time_window(time, t_min=t_min, t_max=t_max, max_points=max_frames)
-    return json_response(
-        {
-            "time": to_json_list(time[index]),
-            "pos": to_json_list(data["pos"][index]),
-            "vel": to_json_list(data["vel"][index]),
-            "colours": data["colours"].tolist(),
-        }
+    with trajectory:
+        time = trajectory.time[: trajectory.frames]
+        index = time_window(time, t_min=t_min, t_max=t_max, max_points=max_frames)
+        _check_response_size(run_id, len(index), trajectory.agents, settings.max_response_bytes)
+        return json_response(
+            {
+                "time": to_json_list(time[index]),
+                "pos": to_json_list(trajectory.frames_of("pos", index)),
+                "vel": to_json_list(trajectory.frames_of("vel", index)),
+                "colours": trajectory.colours.tolist(),
+            }
+        )
+
+
+def _check_response_size(run_id: str, frames: int, agents: int, limit: int) -> None:
+    """413 when a trajectory answer of ``frames`` x ``agents`` may pass ``limit`` bytes."""
+    size = trajectory_json_bytes(frames, agents)
+    if size <= limit:
+        return
+    fit = frames_within(limit, agents)
+    ask = f"ask for max_frames={fit} or fewer, or" if fit >= 2 else "even 2 frames do not fit;"
+    raise HTTPException(
+        413,
+        f"the trajectory of {frames} frames x {agents} agents may take up to {size:,} bytes "
+        f"of JSON, past this server's limit of {limit:,} bytes (SWARMLAB_MAX_RESPONSE_BYTES); "
+        f"{ask} download it whole with "
+        f"GET /api/runs/{run_id}/export?format=npz",
     )
 
 
@@ -224,11 +267,11 @@ def open_in_viewer(
     return {"viewer_url": settings.resolved_viewer_url}
 
 
-def _record(store: StoreDep, run_id: str) -> Any:
+def _record(store: StoreDep, run_id: str, *, with_trajectory: bool = True) -> Any:
     run = _get(store, run_id)
     _require_results(run)
     try:
-        return store.load_record(run_id)
+        return store.load_record(run_id, with_trajectory=with_trajectory)
     except KeyError:
         raise HTTPException(404, f"run {run_id} has no results ({run['status']})") from None
 
@@ -241,14 +284,38 @@ def _record(store: StoreDep, run_id: str) -> Any:
 def export_run(
     run_id: str, store: StoreDep, format: Literal["csv", "npz", "json"] = "csv"
 ) -> Response:
-    """The files of ``swarmlab run --out``: metrics.csv, trajectory.npz or config.json."""
-    record = _record(store, run_id)
+    """The files of ``swarmlab run --out``: metrics.csv, trajectory.npz or config.json.
+
+    The NPZ is the stored trajectory blob, streamed in chunks (any size, little memory).
+    """
     name, media = EXPORT_FILES[format]
+    disposition = f'attachment; filename="{run_id}-{name}"'
+    if format == "npz":
+        file = _trajectory_file(store, run_id)
+        headers = {"Content-Disposition": disposition, "Content-Length": str(file.size)}
+        return StreamingResponse(_chunks(file), media_type=media, headers=headers)
+    record = _record(store, run_id, with_trajectory=False)
     with tempfile.TemporaryDirectory(prefix="swarmlab-export-") as folder:
         write_run_folder(record, Path(folder))
         content = (Path(folder) / name).read_bytes()
-    disposition = f'attachment; filename="{run_id}-{name}"'
     return Response(content, media_type=media, headers={"Content-Disposition": disposition})
+
+
+def _trajectory_file(store: StoreDep, run_id: str) -> BlobFile:
+    """The stored trajectory npz of a finished run (404 when it has none)."""
+    run = _get(store, run_id)
+    _require_results(run)
+    file = store.open_trajectory_file(run_id)
+    if file is None:
+        raise HTTPException(404, f"run {run_id} has no results ({run['status']})")
+    return file
+
+
+def _chunks(file: BlobFile) -> Iterator[bytes]:
+    """The file's bytes in chunks of READ_BUFFER_BYTES; the file is closed at the end."""
+    with file:
+        while chunk := file.read(READ_BUFFER_BYTES):
+            yield chunk
 
 
 @router.delete(
