@@ -162,3 +162,15 @@ def test_cross_site_writes_are_refused_even_without_a_token(local):
     assert local.get("/api/health", headers={"Host": "evil.example"}).status_code == 400
     own = {"Origin": "http://testserver"}
     assert local.post("/api/runs", json=body, headers=own).status_code == 202
+
+
+def test_the_caller_learns_its_role(protected, local):
+    assert protected.get("/api/access").json() == {
+        "role": None,
+        "audience": "code",
+        "open": False,
+        "reason": "a join code is needed: open the link the presenter shows",
+    }
+    assert protected.get("/api/access", headers=AUDIENCE).json()["role"] == "audience"
+    assert protected.get("/api/access", headers=PRESENTER).json()["role"] == "presenter"
+    assert local.get("/api/access").json()["role"] == "presenter"

@@ -101,3 +101,31 @@ def test_bad_override_shows_the_field_and_compare_two_runs(dashboard_url, page):
     page.wait_for_selector("svg[data-chart=speed] path.series")
     assert page.locator("svg[data-chart=distance] polygon.band").count() >= 2
     assert page.locator("svg[data-chart=order] path.series").count() == 2
+
+
+def test_the_audience_sees_published_runs_and_no_launch_form(tmp_path, page):
+    """With a token in force, a browser without it gets the run list but no control."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    settings = Settings(db_path=tmp_path / "runs.sqlite3", api_token="t0ken", workers=1)
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_config=None)
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    while not server.started:
+        time.sleep(0.02)
+    try:
+        errors: list[str] = []
+        page.on("pageerror", lambda exc: errors.append(str(exc)))
+        page.goto(f"http://127.0.0.1:{port}/")
+        page.wait_for_selector("#audience-note", timeout=20_000)
+        page.wait_for_selector("#runs")
+        assert page.locator("#launch-button").count() == 0
+        page.goto(f"http://127.0.0.1:{port}/?token=t0ken")  # the presenter's link: a cookie
+        page.wait_for_selector("#launch-button", timeout=20_000)
+        assert not errors
+    finally:
+        server.should_exit = True
+        thread.join(30)

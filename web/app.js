@@ -47,8 +47,13 @@ function parseValue(text) {
 
 // ------------------------------------------------------------------ list and launch
 
+// The caller's role: the audience sees published runs and no control that would be refused.
+const access = api("/api/access").catch(() => ({ role: null }));
+const isPresenter = async () => (await access).role === "presenter";
+
 async function listView() {
-  const presets = await api("/api/presets");
+  const presenter = await isPresenter();
+  const presets = presenter ? await api("/api/presets") : [];
   const launch = h("form", { class: "launch", id: "launch" },
     h("label", {}, "Preset", h("select", { name: "preset" },
       presets.map((p) => h("option", { value: p.name }, `${p.name} (${p.algorithm}, ${p.nb_agents})`)))),
@@ -118,7 +123,9 @@ async function listView() {
   }
 
   main.replaceChildren(
-    h("section", {}, h("h2", {}, "Launch a run"), launch),
+    presenter ? h("section", {}, h("h2", {}, "Launch a run"), launch)
+      : h("p", { class: "note", id: "audience-note" },
+        "You are watching: these are the runs the presenter published."),
     h("section", {}, h("h2", {}, "Runs"),
       h("div", { class: "toolbar" }, filter, compare, prev, pager, next),
       h("table", { id: "runs" }, h("thead", {}, h("tr", {}, ["", "run", "status", "algorithm", "agents",
@@ -174,6 +181,7 @@ function fig7(container, runs, series) {
 }
 
 async function runView(id) {
+  const presenter = await isPresenter();
   const run = await api(`/api/runs/${id}`);
   const active = run.status === "queued" || run.status === "running";
   const facts = h("div", { class: "facts" },
@@ -183,7 +191,7 @@ async function runView(id) {
     h("span", {}, "wall ", h("b", {}, `${fmt(run.wall_seconds)} s`)),
     h("span", {}, "real-time factor ", h("b", {}, fmt(run.real_time_factor))),
     h("span", {}, "version ", h("b", {}, run.version || "–")), h("span", {}, "created ", h("b", {}, when(run.created_at))));
-  const links = h("div", { class: "toolbar" },
+  const links = !presenter ? "" : h("div", { class: "toolbar" },
     viewerLink(run, "Open in 3D viewer", "viewer-link"),
     ["csv", "npz", "json"].map((f) => h("a", { href: `/api/runs/${id}/export?format=${f}` }, `export ${f}`)),
     h("button", { class: "plain", onclick: async () => {

@@ -156,6 +156,19 @@ class PresetPublic(PresetSummary):
     config: dict[str, Any] = Field(description="Defaults plus the preset")
 
 
+class Access(BaseModel):
+    """What the caller may do (the access model, see the README)."""
+
+    role: Literal["presenter", "audience"] | None = Field(
+        description="The caller's role; null when refused"
+    )
+    audience: Literal["anyone", "code", "nobody"] = Field(
+        description="Who may watch without the token"
+    )
+    open: bool = Field(description="No token in force: the local user is the presenter")
+    reason: str = Field(description="Why the caller was refused, else empty")
+
+
 class Health(BaseModel):
     """Liveness and load."""
 

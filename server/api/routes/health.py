@@ -1,4 +1,4 @@
-"""``/api/health``: liveness and load, for health checks and dashboards."""
+"""``/api/health`` (liveness and load) and ``/api/access`` (the caller's role): public."""
 
 from __future__ import annotations
 
@@ -7,10 +7,26 @@ from typing import Any
 from fastapi import APIRouter, Request
 
 import sim
+from server.access import AccessPolicy, Credentials
 from server.api.deps import ManagerDep, StoreDep
-from server.api.schemas import Health
+from server.api.guard import request_headers
+from server.api.schemas import Access, Health
 
 router = APIRouter(prefix="/api", tags=["health"])
+
+
+@router.get("/access", response_model=Access)
+def access(request: Request) -> dict[str, Any]:
+    """The caller's role under the access model (the dashboard shows or hides its controls)."""
+    policy: AccessPolicy = request.app.state.policy
+    credentials = Credentials.from_request(request_headers(request.scope), request.query_params)
+    decision = policy.decide(credentials)
+    return {
+        "role": decision.role,
+        "audience": policy.audience,
+        "open": policy.open,
+        "reason": decision.reason,
+    }
 
 
 @router.get("/health", response_model=Health)
