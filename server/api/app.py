@@ -10,6 +10,7 @@ from fastapi import Depends, FastAPI
 from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
+from fastapi_offline import FastAPIOffline
 
 import sim
 from server.access import AccessPolicy
@@ -64,11 +65,12 @@ def create_app(
             store.close()
             log.info("api stopped")
 
-    app = FastAPI(
+    app = FastAPIOffline(  # /docs and /redoc from packaged assets: a classroom may be offline
         title="SwarmLab API",
         version=sim.__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
+        favicon_url="/favicon.svg",
     )
     app.state.settings = settings
     app.state.policy = policy
