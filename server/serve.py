@@ -13,12 +13,9 @@ presenter's and the audience's links.
 from __future__ import annotations
 
 import argparse
-import ipaddress
 import logging
 import math
 import signal
-import socket
-import struct
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
@@ -151,54 +148,24 @@ def _start_viewer(
 
 def access_banner(settings: Settings, policy: AccessPolicy, viewer_port: int | None) -> str:
     """The links to print at start: the presenter's (with the token, once) and the audience's."""
+    from server.links import display_host, join_link, presenter_link
+
     host = display_host(settings.host)
     api = f"http://{host}:{settings.api_port}"
     viewer = f"http://{host}:{viewer_port}" if viewer_port is not None else None
-    token = f"/?token={policy.token}" if policy.token else "/"
     lines = []
     if policy.open:
         lines.append(f"Serving on {settings.host} for this computer only (no token needed).")
     else:
         lines.append(f"Serving on {settings.host}; the token below controls the simulation.")
-    rows = [("3D viewer (presenter)", f"{viewer}{token}" if viewer else None)]
-    rows.append(("Dashboard and REST API", f"{api}{token}"))
-    rows.append(("API documentation", f"{api}/docs"))
-    if viewer and not policy.open and policy.audience != "nobody":
-        join = f"/?join={policy.join_code}" if policy.audience == "code" else "/"
-        rows.append(("Audience join link", f"{viewer}{join}"))
+    rows = [
+        ("3D viewer (presenter)", presenter_link(viewer, policy) if viewer else None),
+        ("Dashboard and REST API", presenter_link(api, policy)),
+        ("API documentation", f"{api}/docs"),
+        ("Audience join link", join_link(viewer, policy) if viewer else None),
+    ]
     width = max(len(label) for label, _ in rows) + 2
     lines += [f"  {label + ':':<{width}}{url}" for label, url in rows if url]
     if policy.audience == "code" and not policy.open:
         lines.append(f"  Join code: {policy.join_code}")
     return "\n".join(lines)
-
-
-def display_host(host: str) -> str:
-    """The address to put in links: a wildcard bind becomes this machine's LAN address."""
-    if host not in ("0.0.0.0", "::", ""):
-        return host
-    return next(iter(lan_addresses()), "127.0.0.1")
-
-
-def lan_addresses() -> list[str]:
-    """This machine's IPv4 addresses outside loopback (Linux interfaces; none elsewhere)."""
-    try:
-        import fcntl
-    except ImportError:
-        return []
-    found = []
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        for _, name in socket.if_nameindex():
-            request = struct.pack("256s", name[:15].encode())
-            try:
-                answer = fcntl.ioctl(probe.fileno(), SIOCGIFADDR, request)
-            except OSError:
-                continue
-            address = socket.inet_ntoa(answer[20:24])
-            if not ipaddress.ip_address(address).is_loopback:
-                found.append(address)
-    return found
-
-
-SIOCGIFADDR = 0x8915
-"""Linux ioctl: an interface's IPv4 address (reads the interface table; sends nothing)."""

@@ -181,3 +181,24 @@ def test_an_audience_page_shows_no_controls_and_the_presenter_page_does(guarded)
             assert wait_for(lambda: not guarded.session.status()["playing"])
         finally:
             browser.close()
+
+
+def test_the_class_panel_shows_the_join_link_and_counts_the_audience(guarded):
+    panel = guarded.classroom
+    assert panel.viewers.content.startswith("**0 viewers**")
+    audience = {"Origin": guarded.url, "Cookie": f"swarmlab_join={CODE}"}
+    counted = lambda: panel.viewers.content.startswith("**1 viewer**")  # noqa: E731
+    asyncio.run(_send_as(ws_url(guarded), audience, CAMERA, counted))
+    assert counted() or wait_for(counted)
+
+
+def test_a_qr_code_is_whole_modules_with_a_quiet_zone():
+    from server.viewer.classroom import PIXELS_PER_MODULE, QUIET_ZONE, qr_image
+
+    image = qr_image("http://192.168.1.20:8080/?join=ABC234")
+    size = image.shape[0]
+    assert image.shape == (size, size, 3) and size % PIXELS_PER_MODULE == 0
+    border = QUIET_ZONE * PIXELS_PER_MODULE
+    assert (image[:border] == 255).all() and (image[:, -border:] == 255).all()
+    modules = image[border:-border:PIXELS_PER_MODULE, border:-border:PIXELS_PER_MODULE, 0]
+    assert (modules[:7, 0] == 0).all()  # the finder pattern's dark edge, top left

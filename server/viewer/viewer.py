@@ -35,9 +35,11 @@ from typing import Literal
 import viser
 
 from server.access import AccessPolicy, Role, is_loopback
+from server.links import display_host, join_link
 from server.live import LiveSession
 from server.store import StoreFull
 from server.viewer.audience import AudiencePanel
+from server.viewer.classroom import ClassroomPanel
 from server.viewer.gate import ViewerGate, admit_gate_only
 from server.viewer.gui import Gui, build_gui
 from server.viewer.mission import MissionReplay, MissionRunner
@@ -136,6 +138,7 @@ class Viewer:
         self.mission_scene: MissionScene
         self.gui: Gui
         self.audience_panel: AudiencePanel
+        self.classroom: ClassroomPanel
         self.gate: ViewerGate
 
     # ---------------------------------------------------------------- lifecycle
@@ -159,8 +162,6 @@ class Viewer:
         self.server = self.presenter.server
         self.scene = self.presenter.scene
         self.mission_scene = self.presenter.mission_scene
-        self.gui = build_gui(self)
-        self.audience_panel = AudiencePanel(self.audience.server)
         self.gate = ViewerGate(
             self.policy,
             host=self._host,
@@ -174,6 +175,10 @@ class Viewer:
             for stage in self.stages:
                 stage.server.stop()
             raise
+        self.gui = build_gui(self)
+        base = f"http://{display_host(self._host)}:{self.gate.port}"
+        self.classroom = ClassroomPanel(self.server.gui, join_link(base, self.policy))
+        self.audience_panel = AudiencePanel(self.audience.server)
         self.gui.controls.on_pending = self._show_pending
         self.session.on_event(self._events.append)
         self._stop.clear()
@@ -491,6 +496,9 @@ class Viewer:
         self.gui.inspector.update()
         self.gui.controls.sync(frame.config)
         self._show_status(now)
+        self.classroom.update(
+            len(self.server.get_clients()), len(self.audience.server.get_clients())
+        )
         self.audience_panel.update(self.gui.status.content, t, series, frame.config)
 
     def _show_status(self, now: float) -> None:
