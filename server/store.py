@@ -95,7 +95,7 @@ SCHEMA_VERSION = len(MIGRATIONS)
 
 LIST_COLUMNS = (
     "id, created_at, started_at, finished_at, status, source, preset, title, algorithm, "
-    "dynamics, nb_agents, end_time, seed, progress, error, wall_seconds, sim_seconds"
+    "dynamics, nb_agents, end_time, seed, progress, error, wall_seconds, sim_seconds, overrides"
 )
 
 
@@ -528,7 +528,10 @@ class RunStore:
             "ORDER BY created_at DESC, rowid DESC LIMIT ? OFFSET ?",
             [*params, limit, offset],
         ).fetchall()
-        return [dict(row) for row in rows], int(total)
+        runs = [dict(row) for row in rows]
+        for run in runs:
+            run["overrides"] = json.loads(run["overrides"] or "{}")
+        return runs, int(total)
 
     def ids_with_status(self, status: str) -> list[str]:
         """Ids of the runs with ``status``, oldest first."""

@@ -95,6 +95,8 @@ def test_bad_override_shows_the_field_and_compare_two_runs(dashboard_url, page):
         page.wait_for_selector("svg[data-chart=order]", timeout=60_000)
     page.goto(dashboard_url)
     page.wait_for_selector("#runs tbody tr:nth-child(2)")
+    names = page.inner_text("#runs tbody")  # runs of one preset differ by their changes
+    assert "swarm.nb_agents=4" in names and "swarm.nb_agents=5" in names
     page.locator("#runs tbody input[type=checkbox]").nth(0).check()
     page.locator("#runs tbody input[type=checkbox]").nth(1).check()
     page.click("text=Compare selected")

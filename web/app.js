@@ -4,6 +4,8 @@ import { drawChart } from "./charts.js";
 const main = document.getElementById("main");
 const tokenInput = document.getElementById("token");
 const COLORS = ["#1f6feb", "#d9480f"];
+const SERIES_COLORS = ["#1f6feb", "#12b76a", "#7a5af8"];  // several series of one run
+const DASHES = [null, "6 3", "2 2"];  // several series of each of two runs
 const STATUSES = ["queued", "running", "done", "failed", "cancelled", "interrupted"];
 let timer = null;
 
@@ -39,6 +41,12 @@ function h(tag, attrs = {}, ...children) {
 
 const fmt = (v, digits = 3) => (v === null || v === undefined ? "–" : +(+v).toPrecision(digits));
 const when = (iso) => (iso ? new Date(iso).toLocaleString() : "–");
+// A run's name: its title, or its preset, and what it changed, so that runs of one preset differ.
+const runName = (run, fallback) => {
+  const changes = Object.entries(run.overrides || {}).map(([k, v]) => `${k}=${JSON.stringify(v)}`);
+  const base = run.title || run.preset || fallback;
+  return changes.length ? `${base} · ${changes.join(", ")}` : base;
+};
 const badge = (status) => h("span", { class: `status ${status}` }, status);
 
 function parseValue(text) {
@@ -112,7 +120,7 @@ async function listView() {
         if (e.target.checked) state.selected.add(run.id); else state.selected.delete(run.id);
         compare.disabled = state.selected.size !== 2;
       } })),
-      h("td", {}, h("a", { href: `#/runs/${run.id}` }, run.title || run.preset || run.id.slice(0, 8))),
+      h("td", {}, h("a", { href: `#/runs/${run.id}` }, runName(run, run.id.slice(0, 8)))),
       h("td", {}, badge(run.status), run.status === "running" ? ` ${Math.round(run.progress * 100)}%` : ""),
       h("td", {}, run.algorithm), h("td", {}, run.nb_agents), h("td", {}, fmt(run.end_time)),
       h("td", {}, fmt(run.wall_seconds)), h("td", {}, when(run.created_at)))));
@@ -172,7 +180,8 @@ function fig7(container, runs, series) {
   const plain = (id, title, names, opts = {}) => drawChart(container, {
     id, title, ...opts,
     lines: series.flatMap((s, k) => names.map((name, j) => ({
-      label: `${tag(k)}${name}`, color: COLORS[k], x: s.time, y: s[name], width: j ? 1.2 : 2,
+      label: `${tag(k)}${name}`, x: s.time, y: s[name], width: 2,
+      color: runs.length > 1 ? COLORS[k] : SERIES_COLORS[j], dash: runs.length > 1 ? DASHES[j] : null,
     }))),
   });
   plain("order", "Order", ["order"], { yMax: 1 });
@@ -199,7 +208,7 @@ async function runView(id) {
       location.hash = active ? `#/runs/${id}` : "#/"; if (active) route();
     } }, active ? "Cancel run" : "Delete run"));
   const charts = h("div", { class: "charts", id: "charts" });
-  main.replaceChildren(h("section", {}, h("h2", {}, run.title || run.preset || "Run", ` · ${id}`), facts,
+  main.replaceChildren(h("section", {}, h("h2", {}, runName(run, "Run"), ` · ${id}`), facts,
     run.error ? h("p", { class: "error" }, run.error) : "", links), charts);
   clearTimeout(timer);
   if (active) { timer = setTimeout(() => runView(id), 1000); return; }
@@ -227,7 +236,7 @@ async function compareView(a, b) {
   main.replaceChildren(h("section", {}, h("h2", {}, "Comparison"),
     h("div", { class: "facts" }, runs.map((run, k) => h("span", {},
       h("b", { style: `color:${COLORS[k]}` }, `${"AB"[k]}: `),
-      h("a", { href: `#/runs/${run.id}` }, run.title || run.preset || run.id.slice(0, 8)),
+      h("a", { href: `#/runs/${run.id}` }, runName(run, run.id.slice(0, 8))),
       ` (${run.algorithm}, ${run.nb_agents} agents) `,
       viewerLink(run, "3D viewer"))))), charts);
   fig7(charts, runs, series);

@@ -91,14 +91,14 @@ export function drawChart(container, spec) {
     const d = segments(s.x, [s.y]).map((seg) =>
       seg.map((i, k) => `${k ? "L" : "M"}${sx(s.x[i]).toFixed(1)},${sy(s.y[i]).toFixed(1)}`).join("")).join("");
     el("path", { d, fill: "none", stroke: s.color, "stroke-width": s.width || 1.6, class: "series",
-      "data-series": s.label }, svg);
+      "stroke-dasharray": s.dash || "none", "data-series": s.label }, svg);
   }
   const legend = [...lines.filter((s) => s.legend !== false), ...refs];
   let lx = M.l;
   for (const item of legend) {
     const isRef = "value" in item;
     el("line", { x1: lx, x2: lx + 16, y1: 30, y2: 30, stroke: item.color, "stroke-width": 2,
-      "stroke-dasharray": isRef ? "4 3" : "none" }, svg);
+      "stroke-dasharray": isRef ? "4 3" : item.dash || "none" }, svg);
     const label = el("text", { x: lx + 20, y: 34 }, svg);
     label.textContent = item.label;
     lx += 28 + 6.2 * item.label.length;

@@ -110,6 +110,7 @@ class RunSummary(BaseModel):
     started_at: Timestamp | None
     finished_at: Timestamp | None
     wall_seconds: Finite
+    overrides: dict[str, Any] = Field({}, description="The changes to the preset it came from")
     url: str
 
 
@@ -117,7 +118,6 @@ class RunPublic(RunSummary):
     """Everything about one run, without its series (see ``metrics`` and ``trajectory``)."""
 
     config: dict[str, Any] = Field(description="The resolved configuration")
-    overrides: dict[str, Any]
     version: str | None = Field(description="Package version that ran it")
     steps: int | None
     sim_seconds: Finite
