@@ -86,7 +86,11 @@ def _parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="overrides when RUN is a preset",
     )
-    plot.add_argument("--out", type=Path, default=Path("plots"), help="folder for the PNGs")
+    plot.add_argument(
+        "--out",
+        type=Path,
+        help="folder for the PNGs (default: RUN/plots for a run folder, else ./plots)",
+    )
     plot.add_argument("--json", action="store_true", help="also write analysis.json")
     plot.set_defaults(func=_cmd_plot)
 
@@ -199,14 +203,22 @@ def _stored_record(run_id: str) -> RunRecord | None:
         store.close()
 
 
+def plots_folder(run: str) -> Path:
+    """Where ``swarmlab plot RUN`` writes by default: beside the run's files for a run folder
+    (``RUN/plots``), else ``./plots``."""
+    folder = Path(run)
+    return folder / "plots" if (folder / "config.json").is_file() else Path("plots")
+
+
 def _cmd_plot(args: argparse.Namespace) -> int:
     from server.plots import analysis_data, plot_analysis
 
     record = resolve_run(args.run, args.overrides)
-    for path in plot_analysis(record, args.out):
+    out = args.out or plots_folder(args.run)
+    for path in plot_analysis(record, out):
         print(f"wrote {path}")
     if args.json:
-        path = args.out / "analysis.json"
+        path = out / "analysis.json"
         path.write_text(json.dumps(analysis_data(record)), encoding="utf-8")
         print(f"wrote {path}")
     return 0

@@ -61,6 +61,8 @@ def test_cli_plot_compare_and_bench_plot(records, tmp_path, capsys):
     write_run_folder(records["vasarhelyi"], folder)
     assert main(["plot", str(folder), "--out", str(tmp_path / "plots"), "--json"]) == 0
     assert (tmp_path / "plots" / "analysis.json").exists()
+    assert main(["plot", str(folder), "--json"]) == 0  # by default, into the run folder
+    assert (folder / "plots" / "analysis.json").exists()
     assert main(["compare", str(folder), "swarmlab_default", "--out", str(tmp_path / "c.png")]) == 0
     assert is_png(tmp_path / "c.png")
     out = tmp_path / "bench.png"
