@@ -1,22 +1,40 @@
 """One live simulation shared by the viewer and the REST API, stepping in its own thread.
 
-The simulation thread owns the :class:`~sim.simulation.Simulation`. Other threads (GUI
-callbacks, HTTP handlers) only queue commands (play, pause, step, reset, parameter changes)
-and read the latest published :class:`~sim.simulation.Snapshot`; nobody blocks the stepping.
+The simulation thread owns the :class:`~sim.simulation.Simulation`. It publishes a
+:class:`LiveState` after every batch of steps and every command: the snapshot, the samples
+recorded since the last reset (read-only views, no copy) and the controls, all from one
+moment. Readers (:meth:`LiveSession.state`, ``snapshot``, ``status``, ``record``, ``config``)
+take the latest published state and never wait for the simulation thread.
+
+Controls (play, pause, step, speed, parameter changes, reset) are commands that the thread
+runs between two batches (a batch lasts at most :data:`MAX_BATCH_WALL`); the caller waits
+until its command ran, so that what it reads afterwards is true, and gets the command's error
+(a refused parameter change or restart raises :class:`~sim.config.ConfigError` and changes
+nothing). A restart builds the new simulation in the caller's thread first and swaps it in
+only when that succeeded.
+
 Pacing: ``speed`` simulated seconds per wall second (1 = real time, ``math.inf`` = as fast as
-possible). A diverging simulation pauses with the reason in ``status()["error"]``; reaching
-``sim.end_time`` pauses with ``finished`` set.
+possible), measured from a reference point (wall time, simulated time) that play, a speed
+change, a reset and a step request move to now. ``step(n)`` runs its steps in batches like
+playing does, as fast as possible. A diverging simulation pauses with the reason in
+``status()["error"]``; reaching ``sim.end_time`` pauses with ``finished`` set.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Generic, TypeVar, cast
 
+import numpy as np
+import numpy.typing as npt
+
+import sim
 from sim.config import Config, ConfigError, apply_overrides, validate_config
 from sim.record import RunRecord
 from sim.simulation import Simulation, SimulationDiverged, Snapshot
@@ -24,36 +42,147 @@ from sim.simulation import Simulation, SimulationDiverged, Snapshot
 log = logging.getLogger(__name__)
 
 MAX_BATCH_WALL = 1 / 60
-"""Longest stretch of stepping between two published snapshots [s of wall time]."""
+"""Longest stretch of stepping between two publications and two command drains [s of wall
+time] (a batch always takes at least one step)."""
 
 MAX_SPEED = 1000.0
 """Largest finite speed multiplier accepted (use math.inf for as fast as possible)."""
 
+MAX_PENDING_STEPS = 1_000_000
+"""Most steps requested with ``step(n)`` and not yet taken."""
+
+COMMAND_TIMEOUT = 10.0
+"""Longest wait for the simulation thread to take a command [s of wall time]; past it the
+command is dropped and the caller gets TimeoutError."""
+
+POLL = 0.1
+"""How often a caller waiting for its command checks that the simulation thread lives [s]."""
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class LiveState:
+    """What readers see of the live simulation, all published at the same moment.
+
+    Attributes:
+        snapshot: the swarm; its ``config`` is the configuration in force (live changes
+            included, also while paused).
+        record: the samples since the last reset (read-only views of the simulation's arrays;
+            ``config`` is the configuration in force, ``status`` "done" once finished).
+        playing: stepping in real time (times ``speed``); speed: simulated s per wall s.
+        rtf: measured wall time per simulated time of the last batch.
+        error: why the simulation paused (divergence), or None.
+        finished: ``sim.end_time`` reached.
+        generation: incremented by every reset and restart.
+    """
+
+    snapshot: Snapshot
+    record: RunRecord
+    playing: bool
+    speed: float
+    rtf: float
+    error: str | None
+    finished: bool
+    generation: int
+
+    def status(self) -> dict[str, Any]:
+        """Playing, time, step, end time, speed, real-time factor, error, finished,
+        generation and number of agents."""
+        snap = self.snapshot
+        return {
+            "playing": self.playing,
+            "time": snap.time,
+            "step": snap.step,
+            "end_time": snap.config.sim.end_time,
+            "speed": self.speed,
+            "rtf": self.rtf,
+            "error": self.error,
+            "finished": self.finished,
+            "generation": self.generation,
+            "nb_agents": snap.config.swarm.nb_agents,
+        }
+
+
+class _Command(Generic[T]):
+    """A function for the simulation thread, and its outcome for the caller who waits."""
+
+    def __init__(self, fn: Callable[[], T]) -> None:
+        self._fn = fn
+        self._lock = threading.Lock()
+        self._state = "queued"  # then "running" or "cancelled"
+        self.done = threading.Event()
+        self._result: T | None = None
+        self._error: Exception | None = None
+
+    def run(self) -> None:
+        """Run the function (unless cancelled), keeping its result or its error."""
+        with self._lock:
+            if self._state != "queued":
+                return
+            self._state = "running"
+        try:
+            self._result = self._fn()
+        except Exception as err:  # handed to the caller, who re-raises it
+            self._error = err
+        finally:
+            self.done.set()
+
+    def cancel(self) -> bool:
+        """Drop the command if it has not started; whether it was dropped."""
+        with self._lock:
+            if self._state != "queued":
+                return False
+            self._state = "cancelled"
+            return True
+
+    def outcome(self) -> T:
+        """The function's result, or its error raised again (call once ``done``)."""
+        if self._error is not None:
+            raise self._error
+        return cast(T, self._result)
+
 
 class LiveSession:
-    """A live simulation: thread-safe controls and the latest snapshot.
+    """A live simulation: thread-safe controls and the latest published state.
 
     Args:
         config: the starting configuration.
         speed: simulated seconds per wall second (``math.inf``: as fast as possible).
         playing: start stepping at once.
+        clock: the wall clock of pacing and batches [s] (tests inject a fake one).
     """
 
-    def __init__(self, config: Config, *, speed: float = 1.0, playing: bool = True) -> None:
-        self._lock = threading.Lock()
+    def __init__(
+        self,
+        config: Config,
+        *,
+        speed: float = 1.0,
+        playing: bool = True,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self._lock = threading.Lock()  # guards the command list
+        self._work = threading.RLock()  # held by whoever steps or runs commands
         self._wake = threading.Event()
         self._stop = threading.Event()
-        self._commands: list[Callable[[], None]] = []
+        self._commands: list[_Command[Any]] = []
         self._listeners: list[Callable[[str], None]] = []
+        self._clock = clock
         self._sim = Simulation(config)
-        self._snapshot = self._sim.snapshot()
+        self._config = config
+        self._config_data = config.model_dump(mode="json")
         self._playing = playing
         self._speed = self._check_speed(speed)
+        self._steps_left = 0
         self._error: str | None = None
         self._finished = False
         self._rtf = float("nan")
         self._generation = 0
+        self._wall_origin = 0.0
+        self._sim_origin = 0.0
         self._thread: threading.Thread | None = None
+        self._state: LiveState
+        self._publish()
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -65,7 +194,7 @@ class LiveSession:
             self._thread.start()
 
     def stop(self, timeout: float = 5.0) -> None:
-        """Stop the simulation thread and wait for it."""
+        """Stop the simulation thread and wait for it [s]."""
         self._stop.set()
         self._wake.set()
         if self._thread is not None:
@@ -79,180 +208,248 @@ class LiveSession:
 
     def play(self) -> None:
         """Resume stepping (clears a previous error; a finished run stays finished)."""
-        self._queue(self._do_play)
+        self._call(self._do_play)
 
     def pause(self) -> None:
-        """Stop stepping; the state is kept."""
-        self._queue(lambda: setattr(self, "_playing", False))
+        """Stop stepping, requested steps included; the state is kept."""
+        self._call(self._do_pause)
 
     def step(self, n: int = 1) -> None:
-        """Advance ``n`` steps now (meant for a paused simulation)."""
-        if not 1 <= n <= 1_000_000:
-            raise ValueError("step: n must be between 1 and 1,000,000")
-        self._queue(lambda: self._advance(n) or self._publish())
+        """Request ``n`` more steps, taken at once in batches (meant for a paused simulation);
+        returns when the request is accepted. A pause or a reset drops the steps not taken."""
+        if not 1 <= n <= MAX_PENDING_STEPS:
+            raise ValueError(f"step: n must be between 1 and {MAX_PENDING_STEPS:,}")
+        self._call(lambda: self._do_step(n))
 
     def set_speed(self, speed: float) -> None:
         """Simulated seconds per wall second (``math.inf``: as fast as possible)."""
         value = self._check_speed(speed)
-        self._queue(lambda: setattr(self, "_speed", value))
+        self._call(lambda: self._do_set_speed(value))
 
     def set_params(self, changes: Mapping[str, Any]) -> Config:
-        """Validate live changes now (ConfigError names the field) and apply them between steps.
-
-        Returns the configuration that will be in force.
-        """
-        return self._sim.set_params(changes)
+        """Apply live changes before the next step (ConfigError names a refused field and
+        changes nothing). Returns the configuration now in force."""
+        return self._call(lambda: self._do_set_params(changes))
 
     def reset(self, config: Config | None = None) -> None:
-        """Start over from t = 0, with ``config`` if given (any field may change)."""
-        self._queue(lambda: self._do_reset(config))
+        """Start over from t = 0, with ``config`` if given (any field may change).
+
+        The new simulation is built first, in the caller's thread: ConfigError (for instance
+        agents that cannot be placed) leaves the running one untouched.
+        """
+        built = Simulation(self.config if config is None else config)
+        self._call(lambda: self._do_swap(built))
 
     def restart_with(self, changes: Mapping[str, Any]) -> Config:
-        """Validate ``changes`` to any field (N, dynamics, map, seed...) and restart with them."""
+        """Restart with ``changes`` to any field (N, dynamics, map, seed...); ConfigError if
+        they are invalid or the swarm cannot be built (nothing changes then)."""
         config = validate_config(apply_overrides(self.config.model_dump(mode="python"), changes))
         self.reset(config)
         return config
 
     # ------------------------------------------------------------------ reading
 
+    def state(self) -> LiveState:
+        """The latest published state (never waits for the simulation thread)."""
+        return self._state
+
     @property
     def config(self) -> Config:
-        """The configuration in force (or queued to be)."""
-        return self._snapshot.config
+        """The configuration of the running swarm (live changes included)."""
+        return self._state.snapshot.config
 
     def snapshot(self) -> Snapshot:
-        """The latest published state (a copy; safe from any thread)."""
-        with self._lock:
-            return self._snapshot
+        """The latest published swarm (a copy; safe from any thread)."""
+        return self._state.snapshot
 
     def status(self) -> dict[str, Any]:
         """Playing, time, speed, measured real-time factor, error, finished, generation."""
-        with self._lock:
-            snap = self._snapshot
-            return {
-                "playing": self._playing,
-                "time": snap.time,
-                "step": snap.step,
-                "end_time": snap.config.sim.end_time,
-                "speed": self._speed,
-                "rtf": self._rtf,
-                "error": self._error,
-                "finished": self._finished,
-                "generation": self._generation,
-                "nb_agents": snap.config.swarm.nb_agents,
-            }
+        return self._state.status()
 
     def record(self) -> RunRecord:
-        """The samples of the current run so far (taken between two steps)."""
-        result: list[RunRecord] = []
-        done = threading.Event()
+        """The samples since the last reset, as last published (never waits)."""
+        return self._state.record
 
-        def take() -> None:
-            result.append(self._sim.record(status="done" if self._finished else "cancelled"))
-            done.set()
+    # ------------------------------------------------------------------ commands
 
-        if self._thread is None or not self._thread.is_alive():
-            take()
-        else:
-            self._queue(take)
-            if not done.wait(10.0):
-                raise TimeoutError("the simulation thread did not answer")
-        return result[0]
-
-    # ------------------------------------------------------------------ the thread
-
-    def _queue(self, command: Callable[[], None]) -> None:
+    def _call(self, fn: Callable[[], T]) -> T:
+        """Run ``fn`` in the simulation thread between two batches and return its result (or
+        raise its error); in the caller's thread when no simulation thread runs."""
+        command = _Command(fn)
+        if threading.current_thread() is self._thread:  # a listener of the simulation thread
+            command.run()
+            return command.outcome()
         with self._lock:
             self._commands.append(command)
         self._wake.set()
-        if self._thread is None or not self._thread.is_alive():
+        deadline = time.monotonic() + COMMAND_TIMEOUT
+        while not command.done.is_set():
+            if not self._running():
+                self._serve_here()
+            elif time.monotonic() > deadline and command.cancel():
+                raise TimeoutError(
+                    f"the live simulation did not take the command in {COMMAND_TIMEOUT:g} s"
+                )
+            command.done.wait(POLL)
+        return command.outcome()
+
+    def _running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive() and not self._stop.is_set()
+
+    def _serve_here(self) -> None:
+        """Without a simulation thread: the queued commands and requested steps, now."""
+        with self._work:
             self._run_commands()
+            while self._steps_left:
+                self._step_batch()
 
     def _run_commands(self) -> None:
         with self._lock:
             commands, self._commands = self._commands, []
         for command in commands:
-            try:
-                command()
-            except (ConfigError, ValueError) as err:
-                self._emit(f"command refused: {err}")
-
-    def _loop(self) -> None:
-        wall_origin = time.perf_counter()
-        sim_origin = self._sim.state.time
-        last_speed = self._speed
-        while not self._stop.is_set():
-            self._run_commands()
-            if not self._playing or self._finished:
-                self._wake.wait(0.05)
-                self._wake.clear()
-                wall_origin, sim_origin = time.perf_counter(), self._sim.state.time
-                continue
-            if self._speed != last_speed:
-                wall_origin, sim_origin, last_speed = (
-                    time.perf_counter(),
-                    self._sim.state.time,
-                    self._speed,
-                )
-            self._run_batch(wall_origin, sim_origin)
-
-    def _run_batch(self, wall_origin: float, sim_origin: float) -> None:
-        dt = self._sim.config.sim.dt
-        start = time.perf_counter()
-        steps = 0
-        while time.perf_counter() - start < MAX_BATCH_WALL:
-            if math.isfinite(self._speed):
-                target = sim_origin + (time.perf_counter() - wall_origin) * self._speed
-                if self._sim.state.time + dt > target + 1e-12:
-                    break
-            if not self._advance(1):
-                break
-            steps += 1
-        elapsed = time.perf_counter() - start
-        if steps:
-            self._rtf = elapsed / (steps * dt)
+            command.run()
+        if commands:
             self._publish()
-        else:
-            self._wake.wait(min(dt / max(self._speed, 1e-9), 0.01))
-            self._wake.clear()
-
-    def _advance(self, n: int) -> bool:
-        """Step n times; False (and paused) on divergence or at the end of the run."""
-        try:
-            for _ in range(n):
-                if self._sim.state.step >= self._sim.config.sim.n_steps:
-                    self._finished = True
-                    self._playing = False
-                    self._emit("finished: reached sim.end_time")
-                    break
-                self._sim.step()
-        except SimulationDiverged as err:
-            self._error = str(err)
-            self._playing = False
-            self._emit(f"paused: {err}")
-        except ConfigError as err:
-            self._error = str(err)
-            self._playing = False
-            self._emit(f"paused: {err}")
-        return self._playing
-
-    def _publish(self) -> None:
-        snap = self._sim.snapshot()
-        with self._lock:
-            self._snapshot = snap
 
     def _do_play(self) -> None:
         self._error = None
         if not self._finished:
             self._playing = True
+        self._pace_from_now()
 
-    def _do_reset(self, config: Config | None) -> None:
-        self._sim.reset(config)
+    def _do_pause(self) -> None:
+        self._playing = False
+        self._steps_left = 0
+
+    def _do_step(self, n: int) -> None:
+        self._steps_left = min(self._steps_left + n, MAX_PENDING_STEPS)
+
+    def _do_set_speed(self, speed: float) -> None:
+        self._speed = speed
+        self._pace_from_now()
+
+    def _do_set_params(self, changes: Mapping[str, Any]) -> Config:
+        self._set_config(self._sim.set_params(changes))
+        return self._config
+
+    def _do_swap(self, built: Simulation) -> None:
+        self._sim = built
+        self._set_config(built.config)
+        self._steps_left = 0
         self._error = None
         self._finished = False
         self._generation += 1
-        self._publish()
+        self._pace_from_now()
         self._emit("reset")
+
+    def _set_config(self, config: Config) -> None:
+        self._config = config
+        self._config_data = config.model_dump(mode="json")
+
+    # ------------------------------------------------------------------ the thread
+
+    def _loop(self) -> None:
+        self._pace_from_now()
+        while not self._stop.is_set():
+            with self._work:
+                self._run_commands()
+                if self._steps_left:
+                    self._step_batch()
+                    continue
+                playing = self._playing and not self._finished
+                if playing and self._play_batch():
+                    continue
+            self._wait(self._idle_wait() if playing else 0.05)
+
+    def _wait(self, seconds: float) -> None:
+        """Sleep up to ``seconds`` of wall time, or until a command arrives."""
+        self._wake.wait(seconds)
+        self._wake.clear()
+
+    def _idle_wait(self) -> float:
+        """Wall time until the next step is due when playing [s] (at most 10 ms)."""
+        return min(self._sim.config.sim.dt / max(self._speed, 1e-9), 0.01)
+
+    def _pace_from_now(self) -> None:
+        """Measure pacing from now: wall and simulated origins."""
+        self._wall_origin = self._clock()
+        self._sim_origin = self._sim.state.time
+
+    def _step_due(self, dt: float) -> bool:
+        """Whether playing at ``speed`` wants another step of ``dt`` [s] now."""
+        if not math.isfinite(self._speed):
+            return True
+        target = self._sim_origin + (self._clock() - self._wall_origin) * self._speed
+        return self._sim.state.time + dt <= target + 1e-12
+
+    def _play_batch(self) -> bool:
+        """Step as pacing wants for at most MAX_BATCH_WALL; publish what changed; whether it
+        stepped."""
+        dt = self._sim.config.sim.dt
+        start = self._clock()
+        steps = 0
+        halted = False
+        while self._clock() - start < MAX_BATCH_WALL and self._step_due(dt):
+            if not self._take_step():
+                halted = True
+                break
+            steps += 1
+        if steps:
+            self._rtf = (self._clock() - start) / (steps * dt)
+        if steps or halted:
+            self._publish()
+        return steps > 0
+
+    def _step_batch(self) -> None:
+        """Take requested steps for at most MAX_BATCH_WALL (one at least); publish."""
+        dt = self._sim.config.sim.dt
+        start = self._clock()
+        steps = 0
+        while self._steps_left and (steps == 0 or self._clock() - start < MAX_BATCH_WALL):
+            self._steps_left -= 1
+            if not self._take_step():
+                break
+            steps += 1
+        if steps:
+            self._rtf = (self._clock() - start) / (steps * dt)
+        self._pace_from_now()
+        self._publish()
+
+    def _take_step(self) -> bool:
+        """One step; False (paused, requested steps dropped) at the end of the run or on
+        divergence."""
+        if self._sim.state.step >= self._sim.config.sim.n_steps:
+            self._finished = True
+            self._halt("finished: reached sim.end_time")
+            return False
+        try:
+            self._sim.step()
+        except (SimulationDiverged, ConfigError) as err:
+            self._error = str(err)
+            self._halt(f"paused: {err}")
+            return False
+        return True
+
+    def _halt(self, message: str) -> None:
+        self._playing = False
+        self._steps_left = 0
+        self._emit(message)
+
+    def _publish(self) -> None:
+        """Make the current state what readers see."""
+        finished = self._finished
+        self._state = LiveState(
+            snapshot=dataclasses.replace(self._sim.snapshot(), config=self._config),
+            record=samples_so_far(
+                self._sim, self._config_data, status="done" if finished else "cancelled"
+            ),
+            playing=self._playing,
+            speed=self._speed,
+            rtf=self._rtf,
+            error=self._error,
+            finished=finished,
+            generation=self._generation,
+        )
 
     def _emit(self, message: str) -> None:
         log.info("live simulation: %s", message)
@@ -267,3 +464,34 @@ class LiveSession:
         if not (speed == math.inf or (math.isfinite(speed) and 0 < speed <= MAX_SPEED)):
             raise ValueError(f"speed: must be in (0, {MAX_SPEED:g}] or inf, got {speed}")
         return float(speed)
+
+
+def samples_so_far(simulation: Simulation, config: dict[str, Any], *, status: str) -> RunRecord:
+    """The samples ``simulation`` took, as read-only views of its record arrays (no copy).
+
+    A sample row is written once and never again (a reset allocates new arrays), so the views
+    stay true while the simulation goes on. ``config`` is the JSON form of the configuration
+    to record (the one in force, live changes included).
+
+    Reads ``Simulation``'s recorder arrays directly: ``Simulation.record()`` copies them,
+    trajectories included, which is too slow to do at every publication.
+    """
+    k = simulation._n_samples
+    rows = min(k, len(simulation._rec_pos))
+    return RunRecord(
+        config=config,
+        time=_read_only(simulation._rec_time[:k]),
+        series={name: _read_only(values[:k]) for name, values in simulation._rec_series.items()},
+        pos=_read_only(simulation._rec_pos[:rows]),
+        vel=_read_only(simulation._rec_vel[:rows]),
+        colours=np.asarray(simulation.colours, dtype=np.int64),
+        totals=dict(simulation.totals),
+        status=status,
+        steps=simulation.state.step,
+        version=sim.__version__,
+    )
+
+
+def _read_only(view: npt.NDArray[Any]) -> npt.NDArray[Any]:
+    view.flags.writeable = False
+    return view

@@ -47,6 +47,9 @@ from sim.simulation import Simulation, SimulationDiverged
 
 log = logging.getLogger(__name__)
 
+WORKER_NICENESS = 10
+"""Scheduling priority lowered for the worker processes (Unix niceness added)."""
+
 POLL_SECONDS = 0.2
 """How often a dispatcher checks that its worker is alive while waiting for messages."""
 
@@ -116,6 +119,7 @@ def _worker_main(conn: Connection, cancel: Event, threads: int, max_wall_seconds
     """Body of a worker process: run the configs received on ``conn`` until ``None``, each on
     ``threads`` kernel threads and for at most ``max_wall_seconds`` of wall time."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    os.nice(WORKER_NICENESS)  # the serving process answers first when the cores are busy
     set_threads(threads)
     while True:
         try:
@@ -209,6 +213,7 @@ class RunManager:
         self._ctx = mp.get_context("spawn")
         self._cond = threading.Condition()
         self._queue: deque[str] = deque()
+        self._reserved = 0  # queue slots taken by submissions writing their row
         self._progress: dict[str, float] = {}
         self._durations: deque[float] = deque(maxlen=32)
         self._slots = [_Slot(i, self._ctx.Event()) for i in range(settings.workers)]
@@ -269,17 +274,21 @@ class RunManager:
         """
         self.store.ensure_room()
         with self._cond:
-            if len(self._queue) >= self.settings.max_queued or self._closing:
+            if len(self._queue) + self._reserved >= self.settings.max_queued or self._closing:
                 raise QueueFull(self.retry_after())
-            run_id = new_run_id()
-            self.store.create(
-                NewRun(
-                    run_id,
-                    config.model_dump(mode="json"),
-                    preset=preset,
-                    overrides=dict(overrides or {}),
-                )
-            )
+            self._reserved += 1  # a queue slot, held while the row is written without the lock
+        run_id = new_run_id()
+        row = NewRun(
+            run_id, config.model_dump(mode="json"), preset=preset, overrides=dict(overrides or {})
+        )
+        try:
+            self.store.create(row)
+        except BaseException:
+            with self._cond:
+                self._reserved -= 1
+            raise
+        with self._cond:
+            self._reserved -= 1
             self._queue.append(run_id)
             self._cond.notify()
         log.info("run queued", extra={"run_id": run_id, "queued": len(self._queue)})

@@ -13,6 +13,7 @@ package).
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import tomllib
 from collections.abc import Iterable, Mapping
@@ -392,18 +393,23 @@ def _deep_copy(data: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def preset_names(kind: Literal["swarm", "mission", "all"] = "swarm") -> list[str]:
-    """Names of the presets shipped in the ``presets`` package.
+    """Names of the presets shipped in the ``presets`` package (read once: package data).
 
     ``kind``: swarm runs (this module's Config), single-drone missions (files with a
     ``[mission]`` table, see ``sim.mission``), or both.
     """
+    return list(_preset_names(kind))
+
+
+@functools.cache
+def _preset_names(kind: str) -> tuple[str, ...]:
     folder = resources.files("presets")
     names = sorted(
         p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
     )
     if kind == "all":
-        return names
-    return [n for n in names if ("mission" in read_preset(n)) == (kind == "mission")]
+        return tuple(names)
+    return tuple(n for n in names if ("mission" in read_preset(n)) == (kind == "mission"))
 
 
 def read_preset(name_or_path: str | Path) -> dict[str, Any]:

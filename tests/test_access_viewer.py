@@ -174,6 +174,7 @@ def test_an_audience_page_shows_no_controls_and_the_presenter_page_does(guarded)
             assert audience.url.endswith("/")  # the code left the address bar for a cookie
             for name in ("Reset", "Pause", "Apply and restart", "Save live run to the store"):
                 assert audience.get_by_role("button", name=name).count() == 0, name
+            audience.close()  # one rendering page at a time on a small machine
             presenter = browser.new_context().new_page()
             presenter.goto(f"{guarded.url}/?token={TOKEN}")
             presenter.get_by_role("button", name="Reset").wait_for(timeout=30_000)

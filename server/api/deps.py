@@ -12,22 +12,22 @@ from server.settings import Settings
 from server.store import RunStore
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     """The app's settings."""
     return request.app.state.settings
 
 
-def get_store(request: Request) -> RunStore:
+async def get_store(request: Request) -> RunStore:
     """The app's run store."""
     return request.app.state.store
 
 
-def get_manager(request: Request) -> RunManager:
+async def get_manager(request: Request) -> RunManager:
     """The app's run manager (started by the app's lifespan)."""
     return request.app.state.manager
 
 
-def get_live(request: Request) -> LiveSession:
+async def get_live(request: Request) -> LiveSession:
     """The live simulation, or 404 when the server has none."""
     live = request.app.state.live
     if live is None:

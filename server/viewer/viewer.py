@@ -438,8 +438,9 @@ class Viewer:
         )
 
     def _live_frame(self) -> Frame:
-        snapshot = self.session.snapshot()
-        frame = live_frame(snapshot, self.session.status()["generation"])
+        state = self.session.state()  # snapshot and generation published together
+        snapshot = state.snapshot
+        frame = live_frame(snapshot, state.generation)
         if frame.scene_key == self._scene_key:
             self._history_add(frame, snapshot.metrics)
         return frame

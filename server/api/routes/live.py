@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from collections.abc import Callable
+from typing import Annotated, Any, TypeVar
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
@@ -34,17 +35,30 @@ from sim.config import ConfigError, apply_overrides, validate_config
 router = APIRouter(prefix="/api/live", tags=["live"], route_class=StrictJSONRoute)
 
 MAX_STEPS_PER_REQUEST = 10_000
+"""Most steps one ``POST /api/live/step`` asks for (they run in batches, between which the
+other controls are served)."""
+
+T = TypeVar("T")
+
+
+def _control(action: Callable[[], T]) -> T:
+    """Run a control of the live session; 503 when its simulation thread does not take it."""
+    try:
+        return action()
+    except TimeoutError as err:
+        raise HTTPException(503, str(err), headers={"Retry-After": "1"}) from None
 
 
 @router.get("", response_model=LiveStatus)
 @published
 def live_status(live: LiveDep) -> dict[str, Any]:
-    """Playing or paused, time, speed, error, the latest metric sample and the config."""
-    snapshot = live.snapshot()
+    """Playing or paused, time, speed, error, the latest metric sample and the config (all
+    from one published state; never waits for the simulation)."""
+    state = live.state()
     return {
-        **live.status(),
-        "metrics": snapshot.metrics,
-        "config": snapshot.config.model_dump(mode="json"),
+        **state.status(),
+        "metrics": state.snapshot.metrics,
+        "config": state.snapshot.config.model_dump(mode="json"),
     }
 
 
@@ -63,12 +77,13 @@ def live_agents(live: LiveDep) -> Response:
 
 
 @router.get("/metrics", response_model=ColumnarSeries)
-async def live_metrics(
+def live_metrics(
     live: LiveDep,
     series: Annotated[list[str] | None, Query()] = None,
     max_points: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
 ) -> Response:
-    """The series recorded since the last reset, columnar as ``/api/runs/{id}/metrics``."""
+    """The series recorded since the last reset, columnar as ``/api/runs/{id}/metrics`` (as
+    last published; never waits for the simulation)."""
     names = split_names(series)
     if unknown_series(names):
         raise RequestValidationError(
@@ -80,7 +95,7 @@ async def live_metrics(
                 }
             ]
         )
-    record = await run_in_threadpool(live.record)
+    record = live.record()
     data = {"time": record.time, **record.series}
     return json_response(columns(data, names, time_window(record.time, max_points=max_points)))
 
@@ -88,14 +103,14 @@ async def live_metrics(
 @router.post("/play", response_model=LiveStatus)
 def live_play(live: LiveDep) -> dict[str, Any]:
     """Resume stepping."""
-    live.play()
+    _control(live.play)
     return live_status(live)
 
 
 @router.post("/pause", response_model=LiveStatus)
 def live_pause(live: LiveDep) -> dict[str, Any]:
-    """Stop stepping; the state is kept."""
-    live.pause()
+    """Stop stepping (steps requested and not taken are dropped); the state is kept."""
+    _control(live.pause)
     return live_status(live)
 
 
@@ -103,15 +118,16 @@ def live_pause(live: LiveDep) -> dict[str, Any]:
 def live_step(
     live: LiveDep, n: Annotated[int, Query(ge=1, le=MAX_STEPS_PER_REQUEST)] = 1
 ) -> dict[str, Any]:
-    """Advance ``n`` steps (meant for a paused simulation)."""
-    live.step(n)
+    """Advance ``n`` steps (meant for a paused simulation): they run in batches after the
+    answer; ``step`` in ``GET /api/live`` counts them."""
+    _control(lambda: live.step(n))
     return live_status(live)
 
 
 @router.post("/reset", response_model=LiveStatus)
 def live_reset(live: LiveDep) -> dict[str, Any]:
     """Start over from t = 0 with the current configuration."""
-    live.reset()
+    _control(live.reset)
     return live_status(live)
 
 
@@ -119,7 +135,7 @@ def live_reset(live: LiveDep) -> dict[str, Any]:
 def live_params(body: LiveParamsUpdate, live: LiveDep) -> dict[str, Any]:
     """Change live parameters (``swarm.v_ref``, ``swarm.d_ref``...) between two steps."""
     try:
-        config = live.set_params(body.changes)
+        config = _control(lambda: live.set_params(body.changes))
     except ConfigError as err:
         raise config_error(
             err, overrides=body.changes, loc=("body", "changes"), overrides_loc=("body", "changes")
@@ -129,24 +145,26 @@ def live_params(body: LiveParamsUpdate, live: LiveDep) -> dict[str, Any]:
 
 @router.post("/restart", response_model=LiveConfig)
 def live_restart(body: LiveRestart, live: LiveDep, settings: SettingsDep) -> dict[str, Any]:
-    """Restart from t = 0 with changes to any field (agents, map, seed...)."""
+    """Restart from t = 0 with changes to any field (agents, map, seed...).
+
+    422 naming the reason when the changes are invalid, past the server's limits or the swarm
+    cannot be built (agents that cannot be placed): the running simulation is then untouched.
+    """
     try:
         config = validate_config(
             apply_overrides(live.config.model_dump(mode="python"), body.overrides)
         )
         check_limits(config, settings)
+        _control(lambda: live.reset(config))
     except ConfigError as err:
         raise config_error(err, overrides=body.overrides, loc=("body", "overrides")) from None
-    live.reset(config)
     return {"config": config.model_dump(mode="json")}
 
 
 @router.post("/save", status_code=201, response_model=RunAccepted)
 async def live_save(request: Request, live: LiveDep, store: StoreDep) -> RunAccepted:
-    """Store what the live simulation recorded since its last reset as a ``done`` run."""
-    try:
-        record = await run_in_threadpool(live.record)
-    except TimeoutError as err:
-        raise HTTPException(503, str(err)) from None
+    """Store what the live simulation recorded since its last reset as a ``done`` run (as
+    last published, with the configuration it ran with; never waits for the simulation)."""
+    record = live.record()
     run_id = await run_in_threadpool(store.save_record, record)
     return RunAccepted(id=run_id, status="done", url=str(request.url_for("get_run", run_id=run_id)))

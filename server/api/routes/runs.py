@@ -7,6 +7,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import anyio
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import StreamingResponse
@@ -75,8 +76,13 @@ def _public(request: Request, run: dict[str, Any], manager: ManagerDep) -> dict[
     return out
 
 
+SUBMIT_LIMITER = anyio.CapacityLimiter(2)
+"""Threads queueing runs at once: further POSTs wait without a thread, so that a flood of them
+leaves the thread pool (and the GIL) to the reads."""
+
+
 @router.post("", status_code=202, response_model=RunAccepted)
-def create_run(
+async def create_run(
     body: RunCreate,
     request: Request,
     response: Response,
@@ -88,9 +94,13 @@ def create_run(
     429 with ``Retry-After`` when the queue is full; 507 when the store's results fill its
     quota.
     """
-    config = resolve_config(body, settings)
+
+    def submit() -> str:
+        config = resolve_config(body, settings)
+        return manager.submit(config, preset=body.preset, overrides=body.overrides)
+
     try:
-        run_id = manager.submit(config, preset=body.preset, overrides=body.overrides)
+        run_id = await anyio.to_thread.run_sync(submit, limiter=SUBMIT_LIMITER)
     except QueueFull as err:
         raise HTTPException(429, str(err), headers={"Retry-After": str(err.retry_after)}) from None
     url = str(request.url_for("get_run", run_id=run_id))
