@@ -46,10 +46,20 @@ MIN_DT = 1e-6
 class TimeParams(FrozenModel):
     """Time keeping (spec §4.1). The loop runs ``round(end_time / dt)`` steps of ``dt``."""
 
-    dt: float = param(0.01, "Simulation step", unit="s", ge=MIN_DT, le=0.1)
-    end_time: float = param(120.0, "Simulated duration", unit="s", gt=0, le=86_400)
-    seed: int = param(5, "Random seed (initial positions, noise, random maps)", ge=0, le=2**32 - 1)
-    sample_period: float = param(0.1, "Period of recorded samples", unit="s", gt=0, le=3600)
+    dt: float = param(0.01, "Simulation step", title="Time step", unit="s", ge=MIN_DT, le=0.1)
+    end_time: float = param(
+        120.0, "Simulated duration", title="Duration", unit="s", gt=0, le=86_400
+    )
+    seed: int = param(
+        5,
+        "Random seed (initial positions, noise, random maps)",
+        title="Random seed",
+        ge=0,
+        le=2**32 - 1,
+    )
+    sample_period: float = param(
+        0.1, "Period of recorded samples", title="Sample period", unit="s", gt=0, le=3600
+    )
 
     @model_validator(mode="after")
     def _sample_period_is_whole_steps(self) -> TimeParams:
@@ -77,57 +87,134 @@ class TimeParams(FrozenModel):
 class SimParams(TimeParams):
     """Time keeping of a swarm run, and whether trajectories are recorded."""
 
-    record_trajectory: bool = param(True, "Keep positions and velocities at every sample")
+    record_trajectory: bool = param(
+        True, "Keep positions and velocities at every sample", title="Record trajectories"
+    )
 
 
 class SwarmParams(FrozenModel):
     """The swarm: agents, algorithm, neighbour rule, migration and initial cube (spec §20.2)."""
 
-    nb_agents: int = param(5, "Number of agents", ge=1, le=MAX_AGENTS)
-    algorithm: str = param("vasarhelyi", "Swarm algorithm, by registered name", live=True)
-    dynamics: str = param("point_mass", "Agent dynamics, by registered name")
+    nb_agents: int = param(5, "Number of agents", title="Number of drones", ge=1, le=MAX_AGENTS)
+    algorithm: str = param(
+        "vasarhelyi", "Swarm algorithm, by registered name", title="Flocking algorithm", live=True
+    )
+    dynamics: str = param("point_mass", "Agent dynamics, by registered name", title="Drone model")
     r: float | None = param(
-        150.0, "Metric neighbourhood radius (None: unlimited)", unit="m", gt=0, live=True
-    )
-    max_neig: int | None = param(
-        10, "Topological cap nn: nearest neighbours kept (None: unlimited)", ge=1, live=True
-    )
-    r_coll: float = param(
-        0.5,
-        "Collision radius of an agent (pairs collide below 2 r_coll)",
+        150.0,
+        "Metric neighbourhood radius (None: unlimited)",
+        title="Neighbourhood radius",
+        toggle="Limit the neighbourhood radius",
         unit="m",
         gt=0,
         live=True,
     )
-    d_ref: float = param(25.0, "Reference inter-agent distance", unit="m", gt=0, le=1000, live=True)
-    v_ref: float = param(6.0, "Reference (migration) speed", unit="m/s", ge=0, le=100, live=True)
+    max_neig: int | None = param(
+        10,
+        "Topological cap nn: nearest neighbours kept (None: unlimited)",
+        title="Most neighbours per drone",
+        toggle="Limit the number of neighbours",
+        ge=1,
+        live=True,
+    )
+    r_coll: float = param(
+        0.5,
+        "Collision radius of an agent (pairs collide below 2 r_coll)",
+        title="Collision radius",
+        gui_range=(0.1, 5.0),
+        unit="m",
+        gt=0,
+        live=True,
+    )
+    d_ref: float = param(
+        25.0,
+        "Reference inter-agent distance",
+        title="Reference distance",
+        gui_range=(1.0, 100.0),
+        unit="m",
+        gt=0,
+        le=1000,
+        live=True,
+    )
+    v_ref: float = param(
+        6.0,
+        "Reference (migration) speed",
+        title="Reference speed",
+        gui_range=(0.0, 20.0),
+        unit="m/s",
+        ge=0,
+        le=100,
+        live=True,
+    )
     u_ref: Vector3 = param(
-        (1.0, 0.0, 0.0), "Migration direction, NED (normalised on load)", live=True
+        (1.0, 0.0, 0.0),
+        "Migration direction, NED (normalised on load)",
+        title="Migration direction",
+        live=True,
     )
     mode: Literal["migration", "goal", "self_propulsion"] = param(
         "migration",
         "Navigation term: migration along u_ref, goal x_goal, or self-propulsion",
+        title="Navigation",
         live=True,
     )
-    x_goal: Vector3 | None = param(None, "Goal point for mode 'goal', NED", unit="m", live=True)
-    max_v: float | None = param(7.0, "Speed cap (None: no cap)", unit="m/s", gt=0, live=True)
+    x_goal: Vector3 | None = param(
+        None, "Goal point for mode 'goal', NED", title="Goal point", unit="m", live=True
+    )
+    max_v: float | None = param(
+        7.0,
+        "Speed cap (None: no cap)",
+        title="Speed limit",
+        toggle="Limit the speed",
+        gui_range=(0.5, 30.0),
+        unit="m/s",
+        gt=0,
+        live=True,
+    )
     max_a: float | None = param(
-        10.0, "Acceleration cap (None: no cap)", unit="m/s^2", gt=0, live=True
+        10.0,
+        "Acceleration cap (None: no cap)",
+        title="Acceleration limit",
+        toggle="Limit the acceleration",
+        gui_range=(0.5, 30.0),
+        unit="m/s^2",
+        gt=0,
+        live=True,
     )
     c_r: float = param(
-        0.0, "Std of additive Gaussian velocity noise (0: none)", unit="m/s", ge=0, live=True
+        0.0,
+        "Std of additive Gaussian velocity noise (0: none)",
+        title="Velocity noise",
+        unit="m/s",
+        ge=0,
+        live=True,
     )
     init_corner: Vector3 = param(
-        (-10.0, 150.0, -50.0), "Corner P0 of the initial cube, NED", unit="m"
+        (-10.0, 150.0, -50.0),
+        "Corner P0 of the initial cube, NED",
+        title="Corner of the start cube",
+        unit="m",
     )
-    init_edge: float = param(20.0, "Edge P of the initial cube", unit="m", ge=0, le=100_000)
+    init_edge: float = param(
+        20.0,
+        "Edge P of the initial cube",
+        title="Edge of the start cube",
+        unit="m",
+        ge=0,
+        le=100_000,
+    )
     init_rng: Literal["matlab", "numpy"] = param(
         "matlab",
         "Initial positions from MATLAB's Mersenne Twister stream (SwarmLab's exact starts) "
         "or numpy's default generator",
+        title="Start positions from",
     )
     min_spacing: float = param(
-        0.0, "Minimum initial distance between agents (numpy generator only)", unit="m", ge=0
+        0.0,
+        "Minimum initial distance between agents (numpy generator only)",
+        title="Smallest start spacing",
+        unit="m",
+        ge=0,
     )
 
     @field_validator("u_ref")
@@ -161,44 +248,84 @@ Sphere = tuple[float, float, float, float]
 class MapParams(FrozenModel):
     """Obstacles and arena (spec §8). Cylinders are vertical and infinitely tall."""
 
-    enabled: bool = param(True, "Cylinder map on (SwarmLab's ACTIVE_ENVIRONMENT)")
+    enabled: bool = param(
+        True, "Cylinder map on (SwarmLab's ACTIVE_ENVIRONMENT)", title="Cylinder obstacles"
+    )
     generator: Literal["shifted_grid", "grid", "random_forest", "list"] = param(
         "shifted_grid",
         "Cylinder layout: SwarmLab's shifted grid, its regular grid, a seeded random forest, "
         "or the explicit list 'cylinders'",
+        title="Cylinder layout",
     )
-    width: float = param(300.0, "Side of the square map", unit="m", gt=0, le=100_000)
-    max_height: float = param(100.0, "Building height (drawing only)", unit="m", gt=0)
-    nb_blocks: int = param(4, "Buildings per row (grids)", ge=1, le=100)
-    street_width_perc: float = param(0.5, "Street share of a block (grids)", gt=0, lt=1)
+    width: float = param(
+        300.0, "Side of the square map", title="Map size", unit="m", gt=0, le=100_000
+    )
+    max_height: float = param(
+        100.0, "Building height (drawing only)", title="Building height", unit="m", gt=0
+    )
+    nb_blocks: int = param(4, "Buildings per row (grids)", title="Buildings per row", ge=1, le=100)
+    street_width_perc: float = param(
+        0.5, "Street share of a block (grids)", title="Street share of a block", gt=0, lt=1
+    )
     bl_corner: tuple[float, float] = param(
-        (0.0, 0.0), "South-west corner of the map (north, east)", unit="m"
+        (0.0, 0.0),
+        "South-west corner of the map (north, east)",
+        title="South-west corner",
+        unit="m",
     )
     density: float = param(
-        0.17, "Random forest: fraction of the map area covered by trunks", gt=0, le=0.6
+        0.17,
+        "Random forest: fraction of the map area covered by trunks",
+        title="Forest density",
+        gt=0,
+        le=0.6,
     )
-    radius_min: float = param(3.0, "Random forest: smallest trunk radius", unit="m", gt=0)
-    radius_max: float = param(10.0, "Random forest: largest trunk radius", unit="m", gt=0)
+    radius_min: float = param(
+        3.0, "Random forest: smallest trunk radius", title="Smallest trunk radius", unit="m", gt=0
+    )
+    radius_max: float = param(
+        10.0, "Random forest: largest trunk radius", title="Largest trunk radius", unit="m", gt=0
+    )
     min_gap: float = param(
-        8.0, "Random forest: smallest free gap between two trunks", unit="m", ge=0
+        8.0,
+        "Random forest: smallest free gap between two trunks",
+        title="Smallest gap between trunks",
+        unit="m",
+        ge=0,
     )
-    seed: int | None = param(None, "Seed of the random forest (None: sim.seed)", ge=0, le=2**32 - 1)
+    seed: int | None = param(
+        None,
+        "Seed of the random forest (None: sim.seed)",
+        title="Forest seed",
+        toggle="Own seed for the forest",
+        ge=0,
+        le=2**32 - 1,
+    )
     start_clearance: float = param(
-        10.0, "Random forest: no trunk within this distance of the initial cube", unit="m", ge=0
+        10.0,
+        "Random forest: no trunk within this distance of the initial cube",
+        title="Free space around the start",
+        unit="m",
+        ge=0,
     )
     cylinders: list[Cylinder] = param(
-        [], "Explicit cylinders (north, east, radius) for generator 'list'", unit="m"
+        [],
+        "Explicit cylinders (north, east, radius) for generator 'list'",
+        title="Listed cylinders",
+        unit="m",
     )
-    spheres_enabled: bool = param(False, "Spherical obstacles on")
+    spheres_enabled: bool = param(False, "Spherical obstacles on", title="Sphere obstacles")
     spheres: list[Sphere] = param(
         [(-70.0, 50.0, 5.0, 50.0), (70.0, 50.0, 5.0, 50.0), (0.0, 200.0, 5.0, 50.0)],
         "Spheres (north, east, down, radius)",
+        title="Listed spheres",
         unit="m",
     )
-    arena_enabled: bool = param(False, "Cubic arena walls on")
+    arena_enabled: bool = param(False, "Cubic arena walls on", title="Arena walls")
     arena: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] = param(
         ((-100.0, 100.0), (-100.0, 100.0), (-100.0, 100.0)),
         "Arena bounds per NED axis (low, high)",
+        title="Arena bounds",
         unit="m",
     )
 
@@ -224,33 +351,39 @@ class QuirkParams(FrozenModel):
     olfati_saturation: bool = param(
         False,
         "Q1: cap Olfati-Saber commands by max_v and max_a (SwarmLab never does)",
+        title="Speed limits also for Olfati-Saber",
         live=True,
     )
     friction: Literal["anti_alignment", "alignment"] = param(
         "anti_alignment",
         "Q2: Vasarhelyi friction pushes away from neighbours' velocities as coded "
         "('anti_alignment') or toward them ('alignment')",
+        title="Friction direction (Vasarhelyi)",
         live=True,
     )
     olfati_velocity_matching: Literal["fixed", "swarmlab"] = param(
         "fixed",
         "Q3: Olfati-Saber velocity matching (migration off) as c_vm (v_j - v_i), or SwarmLab's "
         "linear-indexing bug",
+        title="Velocity matching (Olfati-Saber)",
         live=True,
     )
     metric_neighbourhood: Literal["fixed", "swarmlab"] = param(
         "fixed",
         "Q6: nearest-nn cut of the metrics' graph applied per agent, or SwarmLab's column bug",
+        title="Neighbour cut of the metrics",
         live=True,
     )
     olfati_arena_ramp: Literal["fixed", "swarmlab"] = param(
         "fixed",
         "Q8: Olfati-Saber lower arena ramp uses (x - x_low) or SwarmLab's (x + x_low)",
+        title="Arena ramp (Olfati-Saber)",
         live=True,
     )
     olfati_z_up_geometry: bool = param(
         False,
         "Q9: read sphere centres and arena z-bounds as 'up' in Olfati-Saber, as SwarmLab does",
+        title="Sphere and arena heights read as up (Olfati-Saber)",
         live=True,
     )
 

@@ -89,7 +89,7 @@ def test_pause_stops_simulated_time(page_and_viewer):
 
 def test_a_slider_change_reaches_the_engine(page_and_viewer):
     page, viewer = page_and_viewer
-    box = input_of(page, "v_ref")
+    box = input_of(page, "Reference speed")
     box.fill("2.5")
     box.press("Enter")
     assert wait_for(lambda: viewer.session.snapshot().config.swarm.v_ref == 2.5)

@@ -9,11 +9,17 @@ from server.viewer.frames import ned_quaternion_to_viewer, ned_to_viewer
 from tests.helpers import wait_for
 
 
+def choose(form, preset):
+    """Pick mission ``preset`` in the Drone tab's dropdown (which shows presets by title)."""
+    form.preset_box.value = form.presets.word(preset)
+    assert form.preset == preset
+
+
 def fly(view, preset, **changes):
     """Choose ``preset``, apply ``changes`` through the widgets, fly; the mission once its
     scene is built (the frame loop opens it, then builds it on the same tick)."""
     form = view.gui.drone.form
-    form.preset_box.value = preset
+    choose(form, preset)
     for key, value in changes.items():
         form.controls[key].handle.value = value
     assert form.overrides == changes
@@ -54,9 +60,9 @@ def test_a_quadcopter_mission_flies_replays_and_plots(viewer):
     h = charts["Position [m]"].data[3]
     assert np.allclose(h, mission.record.states["h"][: k + 1])
     assert [s["label"] for s in charts["Velocity [m/s]"].series][4:] == [
-        "v_n cmd",
-        "v_e cmd",
-        "v_h cmd",
+        "north (commanded)",
+        "east (commanded)",
+        "up (commanded)",
     ]
     assert not viewer.gui.drone.scrubber.disabled
     assert wait_for(lambda: viewer.gui.drone.scrubber.value == pytest.approx(1.5))
@@ -103,24 +109,25 @@ def test_a_fixed_wing_planner_draws_city_tree_and_path_then_back_to_the_swarm(vi
 
 def test_a_refused_control_value_names_the_field_and_keeps_the_old_value(viewer):
     form = viewer.gui.drone.form
-    form.preset_box.value = "mission_manager"  # Dubins paths: fixed wing only
+    choose(form, "mission_manager")  # Dubins paths: fixed wing only
     drone = form.controls["mission.drone"].handle
-    drone.value = "quadcopter"
+    assert drone.options == ("Quadcopter", "Fixed wing")  # choices in words
+    drone.value = "Quadcopter"
     assert "mission.path" in form.last_error
-    assert drone.value == "fixed_wing" and form.config.mission.drone == "fixed_wing"
+    assert drone.value == "Fixed wing" and form.config.mission.drone == "fixed_wing"
     duration = form.controls["sim.end_time"].handle
     duration.value = -5.0
     assert "sim.end_time" in form.last_error
     assert duration.value == 200.0 and form.overrides == {}
-    form.controls["mission.path"].handle.value = "fillet"
-    drone.value = "quadcopter"
+    form.controls["mission.path"].handle.value = "Lines with fillets"
+    drone.value = "Quadcopter"
     assert form.config.mission.drone == "quadcopter"
     assert form.overrides == {"mission.path": "fillet", "mission.drone": "quadcopter"}
 
 
 def test_a_new_request_cancels_the_running_one_and_progress_shows(viewer):
     form = viewer.gui.drone.form
-    form.preset_box.value = "mission_manager"  # 200 s: about 10 s of computing
+    choose(form, "mission_manager")  # 200 s: about 10 s of computing
     viewer.fly_mission(form.config, "long")
     assert wait_for(
         lambda: viewer.gui.drone.progress.value > 0 and viewer.gui.drone.progress.visible
@@ -140,7 +147,7 @@ def test_a_new_request_cancels_the_running_one_and_progress_shows(viewer):
 
 def test_a_mission_that_cannot_fly_is_reported(viewer):
     form = viewer.gui.drone.form
-    form.preset_box.value = "mission_planner"
+    choose(form, "mission_planner")
     form.controls["sim.end_time"].handle.value = 2.0
     config = form.config.model_copy(
         update={"mission": form.config.mission.model_copy(update={"rrt_max_iterations": 1})}

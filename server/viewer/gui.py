@@ -5,6 +5,11 @@ both algorithms (Algorithm tab), and the drone GUI (Drone tab: fly a single-dron
 replay it with its state plots). One player shows replays: the Replay and Drone tabs' playing
 and speed controls mirror each other. The GUI is shared: every browser sees and edits the same
 controls.
+
+Everything shown is plain words for a class (labels are the fields' titles, see
+``server.viewer.controls``), grouped by idea: the Swarm tab's folders (``SWARM_GROUPS``) and,
+per algorithm, Flocking, Obstacles and a collapsed Advanced (``ALGORITHM_GROUPS``); SwarmLab's
+quirks sit in the Algorithm tab's collapsed "Advanced: SwarmLab's quirks" folder.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import numpy as np
 import viser
 
 from server.viewer.colours import COLOUR_MODES
-from server.viewer.controls import ControlSet
+from server.viewer.controls import ControlSet, field_label
 from server.viewer.mission import MissionForm
 from server.viewer.plots import DroneInspector, MissionPlots, Plots
 from sim.algorithms.olfati_saber import OlfatiSaberParams
@@ -40,29 +45,47 @@ SPEEDS: dict[str, float] = {
     "as fast as possible": math.inf,
 }
 
-SWARM_LIVE = (
-    "algorithm",
-    "mode",
-    "d_ref",
-    "v_ref",
-    "r",
-    "max_neig",
-    "max_v",
-    "max_a",
-    "r_coll",
-    "c_r",
+ORIENTATION = "orientation"
+"""Stands in a group for the migration-direction knob (``swarm.u_ref``)."""
+
+SWARM_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("Drones", ("swarm.nb_agents", "swarm.dynamics", "swarm.algorithm", "swarm.r_coll")),
+    ("Navigation", ("swarm.mode", ORIENTATION, "swarm.v_ref")),
+    ("Flocking", ("swarm.d_ref", "swarm.r", "swarm.max_neig")),
+    ("Speed limits", ("swarm.max_v", "swarm.max_a")),
+    ("Noise", ("swarm.c_r",)),
+    (
+        "Obstacles ⟳",
+        (
+            "map.enabled",
+            "map.generator",
+            "map.density",
+            "map.radius_min",
+            "map.radius_max",
+            "map.spheres_enabled",
+            "map.arena_enabled",
+        ),
+    ),
+    ("Run ⟳", ("sim.end_time", "sim.seed")),
 )
-SWARM_RESTART = ("dynamics", "nb_agents")
-MAP_RESTART = (
-    "enabled",
-    "generator",
-    "density",
-    "radius_min",
-    "radius_max",
-    "spheres_enabled",
-    "arena_enabled",
-)
-SIM_RESTART = ("end_time", "seed")
+"""The Swarm tab: folders of config keys, in order."""
+
+SECTIONS: dict[str, type[Any]] = {"swarm": SwarmParams, "map": MapParams, "sim": SimParams}
+
+ALGORITHM_GROUPS: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
+    "vasarhelyi": (
+        ("Flocking", ("r0_rep", "p_rep", "r0_fric", "c_fric", "v_fric")),
+        ("Obstacles", ("r0_shill", "v_shill")),
+        ("Advanced", ("p_fric", "a_fric", "p_shill", "a_shill")),
+    ),
+    "olfati_saber": (
+        ("Flocking", ("c_vm", "a", "b")),
+        ("Obstacles", ("r0", "c_pm_obs", "c_vm_obs")),
+        ("Advanced", ("delta", "k", "lambda_")),
+    ),
+}
+"""Each algorithm's gains by idea; a field not listed goes to its Advanced folder."""
+
 REPLAY_RATES = ("0.5x", "1x", "2x", "5x", "10x", "20x")
 
 
@@ -136,38 +159,30 @@ def build_gui(viewer: Viewer) -> Gui:
     tabs = gui.add_tab_group()
     with tabs.add_tab("Swarm", viser.Icon.USERS):
         gui.add_markdown("⟳ marks a setting applied by **Apply and restart**.")
-        for name in SWARM_RESTART:
-            controls.add_field(f"swarm.{name}", SwarmParams, name, SwarmParams.model_fields[name])
-        for name in SWARM_LIVE:
-            controls.add_field(f"swarm.{name}", SwarmParams, name, SwarmParams.model_fields[name])
-        knob = gui.add_slider(
-            "Orientation [deg]",
-            min=0.0,
-            max=360.0,
-            step=1.0,
-            initial_value=u_ref_to_orientation(viewer.session.config.swarm.u_ref),
-            marks=((0, "S"), (90, "W"), (180, "N"), (270, "E"), (360, "S")),
-            hint="Migration direction, SwarmLab's knob: 180 = north, 270 = east",
-        )
-        controls.add_derived(
-            "swarm.u_ref", knob, orientation_to_u_ref, u_ref_to_orientation, live=True
-        )
-        with gui.add_folder("Map and run ⟳"):
-            for name in MAP_RESTART:
-                controls.add_field(f"map.{name}", MapParams, name, MapParams.model_fields[name])
-            for name in SIM_RESTART:
-                controls.add_field(f"sim.{name}", SimParams, name, SimParams.model_fields[name])
+        for folder, keys in SWARM_GROUPS:
+            with gui.add_folder(folder):
+                for key in keys:
+                    if key == ORIENTATION:
+                        _add_orientation(viewer, controls)
+                        continue
+                    section, name = key.split(".")
+                    controls.add_field(key, SECTIONS[section], name)
         pending = gui.add_markdown("")
         restart = gui.add_button("Apply and restart", icon=viser.Icon.PLAYER_SKIP_FORWARD)
     restart.on_click(lambda event: viewer.apply_restart(event.client))
 
     with tabs.add_tab("Algorithm", viser.Icon.ADJUSTMENTS):
         gui.add_markdown("Changes apply at once to the running simulation.")
-        with gui.add_folder("Vasarhelyi"):
-            controls.add_model("vasarhelyi", VasarhelyiParams)
-        with gui.add_folder("Olfati-Saber"):
-            controls.add_model("olfati_saber", OlfatiSaberParams)
-        with gui.add_folder("Quirks (spec §22)", expand_by_default=False):
+        for section, title, model in (
+            ("vasarhelyi", "Vasarhelyi", VasarhelyiParams),
+            ("olfati_saber", "Olfati-Saber", OlfatiSaberParams),
+        ):
+            with gui.add_folder(title):
+                _add_groups(controls, section, model, ALGORITHM_GROUPS[section])
+        with gui.add_folder("Advanced: SwarmLab's quirks", expand_by_default=False):
+            gui.add_markdown(
+                "How SwarmLab's known quirks are treated. The defaults reproduce the paper."
+            )
             controls.add_model("quirks", QuirkParams)
 
     selected = _add_view_tab(tabs, viewer)
@@ -191,6 +206,47 @@ def build_gui(viewer: Viewer) -> Gui:
         replay_play,
         drone,
     )
+
+
+def _add_orientation(viewer: Viewer, controls: ControlSet) -> None:
+    """SwarmLab's migration-direction knob, shown as an angle, editing ``swarm.u_ref``."""
+    knob = viewer.server.gui.add_slider(
+        field_label(SwarmParams, "u_ref") + " [deg]",
+        min=0.0,
+        max=360.0,
+        step=1.0,
+        initial_value=u_ref_to_orientation(viewer.session.config.swarm.u_ref),
+        marks=((0, "S"), (90, "W"), (180, "N"), (270, "E"), (360, "S")),
+        hint="SwarmLab's knob: 180 = north, 270 = east · swarm.u_ref",
+    )
+    controls.add_derived(
+        "swarm.u_ref",
+        knob,
+        orientation_to_u_ref,
+        u_ref_to_orientation,
+        live=True,
+        title="Migration direction",
+        describe=lambda u: f"{u_ref_to_orientation(u):.0f} deg",
+    )
+
+
+def _add_groups(
+    controls: ControlSet,
+    section: str,
+    model: type[Any],
+    groups: tuple[tuple[str, tuple[str, ...]], ...],
+) -> None:
+    """Folders of ``model``'s fields; the fields no group names go to Advanced (collapsed)."""
+    placed = {name for _, names in groups for name in names}
+    rest = tuple(name for name in model.model_fields if name not in placed)
+    for folder, names in groups:
+        if folder == "Advanced":
+            names = names + rest
+        with controls.gui.add_folder(folder, expand_by_default=folder != "Advanced"):
+            controls.add_model(section, model, only=names)
+    if rest and all(folder != "Advanced" for folder, _ in groups):
+        with controls.gui.add_folder("Advanced", expand_by_default=False):
+            controls.add_model(section, model, only=rest)
 
 
 def _speed_label(viewer: Viewer) -> str:
@@ -290,7 +346,7 @@ def _add_drone_tab(
     gui = viewer.server.gui
     with tabs.add_tab("Drone", viser.Icon.DRONE):
         gui.add_markdown(
-            "SwarmLab's single-drone GUI (spec §18.2): pick a mission, change it, fly it. "
+            "SwarmLab's single-drone window: pick a mission, change it, fly it. "
             "The live swarm keeps running; **Back to the live swarm** shows it again."
         )
         form = MissionForm(gui, viewer.notify)
@@ -308,7 +364,7 @@ def _add_drone_tab(
             "Export mission .viser", disabled=True, hint="The mission shown"
         )
         export_html = gui.add_button("Export mission HTML", disabled=True)
-        folder = gui.add_folder("Drone state (spec §17.7)")
+        folder = gui.add_folder("Drone state")
     plots = MissionPlots(gui, folder)
     export_viser.on_click(lambda e: viewer.download(e.client, "viser"))
     export_html.on_click(lambda e: viewer.download(e.client, "html"))

@@ -7,6 +7,9 @@ notification naming the field and the widget goes back to the old value. "Fly mi
 the mission in a background thread (a new request or "Cancel" stops the previous one at its next
 sample) and the frame loop then shows the record as a replay: :class:`MissionReplay` adapts a
 :class:`~sim.mission.MissionRecord` to what the scene and the state plots draw.
+
+As in the other tabs, everything shown is words: the labels are the fields' titles, choices and
+presets are words (a preset by its title) mapped back to their names, refusals name titles.
 """
 
 from __future__ import annotations
@@ -23,10 +26,22 @@ import numpy as np
 import viser
 from pydantic import BaseModel
 
-from server.viewer.controls import Notify, config_value, field_bounds, same_value
+from server.viewer.controls import (
+    Choices,
+    Notify,
+    config_value,
+    field_bounds,
+    field_label,
+    format_number,
+    humanise,
+    option_word,
+    plain_message,
+    pretty_unit,
+    same_value,
+)
 from server.viewer.frames import euler_to_quaternion
 from server.viewer.source import FloatArray, Timeline
-from sim._params import unit_of
+from sim._params import title_of, unit_of
 from sim.config import ConfigError, MapParams, preset_names
 from sim.mission import MissionConfig, MissionRecord, load_mission, run_mission, validate_mission
 from sim.mission.config import MissionParams, MissionSimParams
@@ -37,18 +52,19 @@ log = logging.getLogger(__name__)
 DEFAULT_PRESET = "mission_controller"
 """The preset the Drone tab opens on (SwarmLab's GUI default: quadcopter, controller)."""
 
-FORM_FIELDS: tuple[tuple[str, type[BaseModel], str], ...] = (
-    ("mission.drone", MissionParams, "Drone type"),
-    ("mission.guidance", MissionParams, "Guidance"),
-    ("mission.path", MissionParams, "Path type"),
-    ("mission.follower_path", MissionParams, "Follower path"),
-    ("mission.wind_level", MissionParams, "Wind"),
-    ("mission.gust_level", MissionParams, "Gusts"),
-    ("map.enabled", MapParams, "Map"),
-    ("sim.end_time", MissionSimParams, "Duration"),
-    ("sim.seed", MissionSimParams, "Seed"),
+FORM_FIELDS: tuple[tuple[str, type[BaseModel], str | None], ...] = (
+    ("mission.drone", MissionParams, None),
+    ("mission.guidance", MissionParams, None),
+    ("mission.path", MissionParams, None),
+    ("mission.follower_path", MissionParams, None),
+    ("mission.wind_level", MissionParams, None),
+    ("mission.gust_level", MissionParams, None),
+    ("map.enabled", MapParams, "City buildings"),
+    ("sim.end_time", MissionSimParams, None),
+    ("sim.seed", MissionSimParams, None),
 )
-"""The Drone tab's controls: config key, the model holding the field, label."""
+"""The Drone tab's controls: config key, the model holding the field, the title when it is
+not the field's own (None)."""
 
 HINTS = {
     "mission.path": " (read by the path manager and the path planner)",
@@ -99,14 +115,15 @@ class MissionReplay(Timeline):
         return self.record.plans[index]
 
     def summary(self) -> str:
-        """One line: what was flown, for how long, how fast it was computed."""
+        """One line in words: what was flown, for how long, how fast it was computed."""
         m = self.config.mission
-        path = f" ({m.path})" if m.guidance in ("path_manager", "path_planner") else ""
+        word = option_word
+        path = f" ({word(m.path)})" if m.guidance in ("path_manager", "path_planner") else ""
         if m.guidance == "path_follower":
-            path = f" ({m.follower_path})"
+            path = f" ({word(m.follower_path)})"
         r = self.record
         return (
-            f"**{self.name}**: {m.drone.replace('_', ' ')}, {m.guidance.replace('_', ' ')}{path},"
+            f"**{self.name}**: {word(m.drone)}, {word(m.guidance).lower()}{path},"
             f" wind {m.wind_level:g} %, gusts {m.gust_level:g} %; {r.sim_seconds:.1f} s simulated"
             f" in {r.wall_seconds:.1f} s (RTF {r.rtf:.3f}), {self.n_frames} samples."
         )
@@ -208,11 +225,41 @@ class MissionRunner:
 
 @dataclass
 class FormControl:
-    """One config key's widget."""
+    """One config key's widget (``choices``: the words of a dropdown)."""
 
     key: str
     handle: viser.GuiInputHandle[Any]
     integer: bool = False
+    choices: Choices | None = None
+    title: str = ""
+    unit: str = ""
+
+    def read(self) -> Any:
+        """The widget's value as the config holds it."""
+        value = self.handle.value
+        if self.choices is not None:
+            return self.choices.value(value)
+        return int(value) if self.integer else value
+
+    def shown(self, value: Any) -> Any:
+        """What the widget shows for config value ``value``."""
+        return self.choices.word(value) if self.choices is not None else value
+
+    def describe(self, value: Any) -> str:
+        """``value`` in words."""
+        if self.choices is not None:
+            return self.choices.word(value)
+        if isinstance(value, bool):
+            return "on" if value else "off"
+        return format_number(value, self.unit)
+
+
+def preset_title(name: str) -> str:
+    """A mission preset's title (its name in words when it has none)."""
+    try:
+        return load_mission(name).title or humanise(name)
+    except ConfigError:
+        return humanise(name)
 
 
 class MissionForm:
@@ -230,18 +277,21 @@ class MissionForm:
         self.overrides: dict[str, Any] = {}
         self.config = load_mission(self.preset)
         self.last_error: str | None = None
+        self.presets = Choices(preset_names("mission"), preset_title)
         self.preset_box = gui.add_dropdown(
-            "Mission preset",
-            preset_names("mission"),
-            initial_value=self.preset,
-            hint="A shipped mission; the controls below change it",
+            "Mission",
+            self.presets.words,
+            initial_value=self.presets.word(self.preset),
+            hint="A shipped mission preset; the controls below change it",
         )
         self.about = gui.add_markdown("")
         self.controls = {
-            key: self._add(gui, key, model, label) for key, model, label in FORM_FIELDS
+            key: self._add(gui, key, model, title) for key, model, title in FORM_FIELDS
         }
         self.preset_box.on_update(
-            lambda event: self.choose_preset(self.preset_box.value, event.client)
+            lambda event: self.choose_preset(
+                self.presets.value(self.preset_box.value), event.client
+            )
         )
         for control in self.controls.values():
             control.handle.on_update(lambda event, c=control: self._changed(c, event.client))
@@ -249,31 +299,37 @@ class MissionForm:
 
     @property
     def name(self) -> str:
-        """The mission's name: the preset, marked when controls changed it."""
-        return self.preset + (" (modified)" if self.overrides else "")
+        """The mission's name: the preset's title, marked when controls changed it."""
+        return self.presets.word(self.preset) + (" (modified)" if self.overrides else "")
 
-    def _add(self, gui: viser.GuiApi, key: str, model: type[BaseModel], label: str) -> FormControl:
+    def _add(
+        self, gui: viser.GuiApi, key: str, model: type[BaseModel], title: str | None
+    ) -> FormControl:
         name = key.split(".")[-1]
         info = model.model_fields[name]
-        unit = unit_of(model, name)
-        label = f"{label} [{unit}]" if unit else label
+        unit = pretty_unit(unit_of(model, name))
+        title = title or title_of(model, name)
+        label = f"{title} [{unit}]" if unit else title
+        if title == title_of(model, name):
+            label = field_label(model, name)
         hint = f"{info.description or ''}{HINTS.get(key, '')} · {key}"
         value = config_value(self.config, key)
         kind = info.annotation
         if typing.get_origin(kind) is Literal:
-            options = [str(a) for a in typing.get_args(kind)]
-            return FormControl(
-                key, gui.add_dropdown(label, options, initial_value=value, hint=hint)
+            choices = Choices(typing.get_args(kind))
+            handle = gui.add_dropdown(
+                label, choices.words, initial_value=choices.word(value), hint=hint
             )
+            return FormControl(key, handle, choices=choices, title=title)
         if kind is bool:
-            return FormControl(key, gui.add_checkbox(label, bool(value), hint=hint))
+            return FormControl(key, gui.add_checkbox(label, bool(value), hint=hint), title=title)
         low, high, _, _ = field_bounds(info)
         integer = kind is int
         if high - low <= 1000:
             handle = gui.add_slider(
                 label, min=low, max=high, step=1.0, initial_value=value, hint=hint
             )
-            return FormControl(key, handle)
+            return FormControl(key, handle, title=title, unit=unit)
         number = gui.add_number(
             label,
             value,
@@ -282,7 +338,7 @@ class MissionForm:
             step=1 if integer else None,
             hint=hint,
         )
-        return FormControl(key, number, integer)
+        return FormControl(key, number, integer, title=title, unit=unit)
 
     def choose_preset(self, name: str, client: viser.ClientHandle | None = None) -> None:
         """Start over from preset ``name``: its values are shown, the changes forgotten."""
@@ -291,7 +347,7 @@ class MissionForm:
                 config = load_mission(name)
             except ConfigError as err:
                 self._refuse(client, str(err))
-                self._display(self.preset_box, self.preset)
+                self._display(self.preset_box, self.presets.word(self.preset))
                 return
             self.preset, self.overrides, self.config = name, {}, config
             self._show_all()
@@ -307,7 +363,8 @@ class MissionForm:
                 config = load_mission(self.preset, changes)
             except ConfigError as err:
                 self._refuse(client, str(err))
-                self._display(self.controls[key].handle, current)
+                control = self.controls[key]
+                self._display(control.handle, control.shown(current))
                 return False
             self.overrides, self.config = changes, config
             self._show_all()
@@ -316,12 +373,12 @@ class MissionForm:
     def _changed(self, control: FormControl, client: viser.ClientHandle | None) -> None:
         if self._quiet:
             return
-        value = control.handle.value
-        self.set(control.key, int(value) if control.integer else value, client)
+        self.set(control.key, control.read(), client)
 
     def _refuse(self, client: viser.ClientHandle | None, message: str) -> None:
+        """Keep ``message`` (it names the config key) and show it in words."""
         self.last_error = message
-        self._notify(client, message)
+        self._notify(client, plain_message(message))
 
     def _display(self, handle: viser.GuiInputHandle[Any], value: Any) -> None:
         self._quiet = True
@@ -333,11 +390,18 @@ class MissionForm:
     def _show_all(self) -> None:
         for key, control in self.controls.items():
             value = config_value(self.config, key)
-            if not same_value(control.handle.value, value):
-                self._display(control.handle, value)
-        if self.preset_box.value != self.preset:
-            self._display(self.preset_box, self.preset)
+            if not same_value(control.read(), value):
+                self._display(control.handle, control.shown(value))
+        if self.preset_box.value != self.presets.word(self.preset):
+            self._display(self.preset_box, self.presets.word(self.preset))
         text = f"**{self.config.title}**" if self.config.title else ""
         if self.overrides:
-            text += " · changed: " + ", ".join(f"`{k} = {v}`" for k, v in self.overrides.items())
+            changes = []
+            for key, value in self.overrides.items():
+                control = self.controls.get(key)
+                if control is None:
+                    changes.append(plain_message(f"{key}: {value}"))
+                else:
+                    changes.append(f"{control.title}: {control.describe(value)}")
+            text += " · changed: " + ", ".join(changes)
         self.about.content = text

@@ -4,7 +4,8 @@ Performance (order, safety, union, connectivity), inter-agent distance over the 
 with d_ref and 2 r_coll, speed with v_ref and max_v, acceleration with max_a, and the state of
 one drone of the swarm (position and velocity, NED with altitude up). For a single-drone
 mission, SwarmLab's drone state plotter: position, velocity, acceleration, air data, attitude,
-rates, wind and actuators, true and commanded.
+rates, wind and actuators, true and commanded. Titles and legends are words ("reference
+distance", "speed limit", "north (commanded)"), as a class reads them.
 """
 
 from __future__ import annotations
@@ -26,6 +27,14 @@ WINDOW = 600
 """Samples shown (the latest ones)."""
 
 COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
+
+REFERENCE_DISTANCE = "reference distance"
+COLLISION_DISTANCE = "collision distance"
+"""Twice the collision radius: two drones closer than this collide."""
+REFERENCE_SPEED = "reference speed"
+SPEED_LIMIT = "speed limit"
+ACCEL_LIMIT = "acceleration limit"
+COMMANDED = " (commanded)"
 
 
 def _series(labels: tuple[str, ...], dashed: tuple[str, ...] = ()) -> tuple[up.Series, ...]:
@@ -87,17 +96,22 @@ class Plots:
             )
 
         self.performance = chart(
-            "Performance", ("order", "safety agents", "safety obstacles", "union", "connectivity")
+            "Performance",
+            ("order", "safety (drones)", "safety (obstacles)", "union", "connectivity"),
         )
         self.distance = chart(
-            "Inter-agent distance [m]",
-            ("min", "mean", "max", "d_ref", "2 r_coll"),
-            ("d_ref", "2 r_coll"),
+            "Distance between neighbours [m]",
+            ("min", "mean", "max", REFERENCE_DISTANCE, COLLISION_DISTANCE),
+            (REFERENCE_DISTANCE, COLLISION_DISTANCE),
         )
         self.speed = chart(
-            "Speed [m/s]", ("min", "mean", "max", "v_ref", "max_v"), ("v_ref", "max_v")
+            "Speed [m/s]",
+            ("min", "mean", "max", REFERENCE_SPEED, SPEED_LIMIT),
+            (REFERENCE_SPEED, SPEED_LIMIT),
         )
-        self.accel = chart("Acceleration [m/s²]", ("min", "mean", "max", "max_a"), ("max_a",))
+        self.accel = chart(
+            "Acceleration [m/s²]", ("min", "mean", "max", ACCEL_LIMIT), (ACCEL_LIMIT,)
+        )
 
     def update(self, t: FloatArray, series: Mapping[str, FloatArray], config: Config) -> None:
         """Show ``series`` (by metric name, each like ``t``) with ``config``'s reference lines."""
@@ -158,7 +172,7 @@ class DroneInspector:
         )
         self.velocity = gui.add_uplot(
             data=(*empty, np.zeros(0)),
-            series=_series(("v_n", "v_e", "v_up", "speed")),
+            series=_series(("north", "east", "up", "speed")),
             title="Selected drone: velocity [m/s]",
             aspect=1.6,
             scales=x_scale,
@@ -231,52 +245,62 @@ def mission_charts(drone: str) -> list[tuple[str, tuple[Trace, ...]]]:
     Commanded traces are dashed in the colour of their true trace.
     """
     wing = drone == "fixed_wing"
-    velocity = _traces(("v_n", "vn", 1.0), ("v_e", "ve", 1.0), ("v_h", "vd", -1.0))
+    cmd = COMMANDED
+    velocity = _traces(("north", "vn", 1.0), ("east", "ve", 1.0), ("up", "vd", -1.0))
     if not wing:
         velocity += _traces(
-            ("v_n cmd", "vn_c", 1.0), ("v_e cmd", "ve_c", 1.0), ("v_h cmd", "vd_c", -1.0),
+            ("north" + cmd, "vn_c", 1.0), ("east" + cmd, "ve_c", 1.0), ("up" + cmd, "vd_c", -1.0),
             commanded=True,
         )  # fmt: skip
-    heading = ("χ", "chi") if wing else ("ψ", "psi")
+    heading = ("course χ", "chi") if wing else ("yaw ψ", "psi")
     attitude = (
-        Trace("φ", "phi", 0, DEG),
-        Trace("φ cmd", "phi_c", 0, DEG, True),
-        Trace("θ", "theta", 1, DEG),
-        Trace("θ cmd", "theta_c", 1, DEG, True),
+        Trace("roll φ", "phi", 0, DEG),
+        Trace("roll φ" + cmd, "phi_c", 0, DEG, True),
+        Trace("pitch θ", "theta", 1, DEG),
+        Trace("pitch θ" + cmd, "theta_c", 1, DEG, True),
         Trace(heading[0], heading[1], 2, DEG),
-        Trace(f"{heading[0]} cmd", f"{heading[1]}_c", 2, DEG, True),
+        Trace(heading[0] + cmd, f"{heading[1]}_c", 2, DEG, True),
     )
-    airspeed = (Trace("Va", "Va", 0),) + ((Trace("Va cmd", "Va_c", 0, 1.0, True),) if wing else ())
+    airspeed = (Trace("airspeed", "Va", 0),) + (
+        (Trace("airspeed" + cmd, "Va_c", 0, 1.0, True),) if wing else ()
+    )
     charts = [
         (
             "Position [m]",
             (
-                *_traces(("p_n", "pn", 1.0), ("p_e", "pe", 1.0), ("h", "h", 1.0)),
-                Trace("h cmd", "h_c", 2, 1.0, True),
+                *_traces(("north", "pn", 1.0), ("east", "pe", 1.0), ("altitude", "h", 1.0)),
+                Trace("altitude" + cmd, "h_c", 2, 1.0, True),
             ),
         ),
         ("Velocity [m/s]", velocity),
         (
             "Acceleration [m/s²]",
-            _traces(("a_n", "an", 1.0), ("a_e", "ae", 1.0), ("a_d", "ad", 1.0)),
+            _traces(("north", "an", 1.0), ("east", "ae", 1.0), ("down", "ad", 1.0)),
         ),
         ("Air data: airspeed [m/s]", airspeed),
-        ("Air data: α, β [deg]", _traces(("α", "alpha", DEG), ("β", "beta", DEG))),
+        (
+            "Air data: α, β [deg]",
+            _traces(("angle of attack α", "alpha", DEG), ("sideslip β", "beta", DEG)),
+        ),
         ("Attitude [deg]", attitude),
-        ("Angle rates [deg/s]", _traces(("p", "p", DEG), ("q", "q", DEG), ("r", "r", DEG))),
+        (
+            "Angle rates [deg/s]",
+            _traces(("roll rate", "p", DEG), ("pitch rate", "q", DEG), ("yaw rate", "r", DEG)),
+        ),
         (
             "Wind at the drone [m/s]",
-            _traces(("w_n", "wn", 1.0), ("w_e", "we", 1.0), ("w_d", "wd", 1.0)),
+            _traces(("north", "wn", 1.0), ("east", "we", 1.0), ("down", "wd", 1.0)),
         ),
     ]
     if wing:
         charts += [
             ("Actuators: surfaces [deg]",
-             _traces(("δe", "delta_e", DEG), ("δa", "delta_a", DEG), ("δr", "delta_r", DEG))),
-            ("Actuators: throttle δt [0, 1]", _traces(("δt", "delta_t", 1.0))),
+             _traces(("elevator", "delta_e", DEG), ("aileron", "delta_a", DEG),
+                     ("rudder", "delta_r", DEG))),
+            ("Actuators: throttle [0, 1]", _traces(("throttle", "delta_t", 1.0))),
         ]  # fmt: skip
     else:
-        motors = tuple((f"δ{i}", f"delta_{i}", 1.0) for i in range(1, 5))
+        motors = tuple((f"motor {i}", f"delta_{i}", 1.0) for i in range(1, 5))
         charts.append(("Actuators: motors [0, 1]", _traces(*motors)))
     return charts
 

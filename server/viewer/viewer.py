@@ -512,26 +512,26 @@ class Viewer:
         state = "playing" if status["playing"] else "paused"
         if status["finished"]:
             state = "finished"
+        rate = f"{self._sim_rate:.2f}x" if math.isfinite(self._sim_rate) else "–"
         lines = [
-            f"**t = {status['time']:.1f} s** of {status['end_time']:g} s · step {status['step']}"
-            f" · N = {status['nb_agents']} · {state}",
-            f"Simulated speed: {self._sim_rate:.2f}x real time · compute: "
-            f"{status['rtf']:.3f} s per simulated s (RTF)",
+            f"**Time {status['time']:.1f} s** of {status['end_time']:g} s · step {status['step']}"
+            f" · {status['nb_agents']} drones · {state}",
+            f"Simulated speed: {rate} real time · computing takes "
+            f"{status['rtf']:.3f} s per simulated second",
         ]
         if status["error"]:
-            lines.append(f"**Stopped:** {status['error']}")
+            lines.append(f"**Stopped:** {self.gui.controls.plain(status['error'])}")
         self.gui.status.content = "\n\n".join(lines)
 
     def _show_pending(self) -> None:
-        pending = self.gui.controls.pending
-        self.gui.pending.content = (
-            "Pending: " + ", ".join(f"`{k} = {v}`" for k, v in pending.items()) if pending else ""
-        )
+        self.gui.pending.content = self.gui.controls.pending_summary()
 
     def _announce(self, message: str) -> None:
+        plain = self.gui.controls.plain
         if message.startswith("paused:"):
-            self.notify(None, message.removeprefix("paused:").strip(), title="Simulation paused")
+            reason = plain(message.removeprefix("paused:").strip())
+            self.notify(None, reason, title="Simulation paused")
         elif message.startswith("finished:"):
-            self.notify(None, "The run reached sim.end_time.", title="Finished", colour="blue")
+            self.notify(None, "The run reached its end time.", title="Finished", colour="blue")
         elif message.startswith("command refused:"):
-            self.notify(None, message.removeprefix("command refused:").strip())
+            self.notify(None, plain(message.removeprefix("command refused:").strip()))

@@ -39,22 +39,63 @@ ARENA_PUSH = 10.0
 class OlfatiSaberParams(FrozenModel):
     """Gains of Olfati-Saber's algorithm (spec §20.4); d_ref and r come from the swarm."""
 
-    c_vm: float = param(3.0, "Velocity matching / migration gain", unit="1/s", ge=0, live=True)
-    a: float = param(1.0, "Attraction asymptote a", unit="m/s^2", gt=0, live=True)
-    b: float = param(5.0, "Repulsion asymptote b", unit="m/s^2", gt=0, live=True)
-    delta: float = param(
-        0.2, "Bump function: start of the decay, fraction of r", gt=0, lt=1, live=True
+    c_vm: float = param(
+        3.0,
+        "Velocity matching / migration gain",
+        title="Velocity matching gain",
+        unit="1/s",
+        ge=0,
+        live=True,
     )
-    k: float = param(2.0, "Bump function exponent", gt=0, le=10, live=True)
+    a: float = param(
+        1.0, "Attraction asymptote a", title="Attraction strength", unit="m/s^2", gt=0, live=True
+    )
+    b: float = param(
+        5.0, "Repulsion asymptote b", title="Repulsion strength", unit="m/s^2", gt=0, live=True
+    )
+    delta: float = param(
+        0.2,
+        "Bump function: start of the decay, fraction of r",
+        title="Start of the neighbour fade",
+        gt=0,
+        lt=1,
+        live=True,
+    )
+    k: float = param(
+        2.0,
+        "Bump function exponent",
+        title="Steepness of the neighbour fade",
+        gt=0,
+        le=10,
+        live=True,
+    )
     r0: float = param(
-        10.0, "Obstacle interaction range from the surface", unit="m", gt=0, live=True
+        10.0,
+        "Obstacle interaction range from the surface",
+        title="Obstacle range",
+        unit="m",
+        gt=0,
+        live=True,
     )
     lambda_: float = param(
-        1.0, "Offset of the gamma point from an obstacle centre", unit="m", ge=0, live=True
+        1.0,
+        "Offset of the gamma point from an obstacle centre",
+        title="Obstacle aim offset",
+        unit="m",
+        ge=0,
+        live=True,
     )
-    c_pm_obs: float = param(5.0, "Obstacle position gain", ge=0, live=True)
+    c_pm_obs: float = param(
+        5.0, "Obstacle position gain", title="Obstacle position gain", ge=0, live=True
+    )
     c_vm_obs: float | None = param(
-        None, "Obstacle velocity gain (None: c_vm)", unit="1/s", ge=0, live=True
+        None,
+        "Obstacle velocity gain (None: c_vm)",
+        title="Obstacle velocity gain",
+        toggle="Own obstacle velocity gain",
+        unit="1/s",
+        ge=0,
+        live=True,
     )
 
 

@@ -41,23 +41,77 @@ class VasarhelyiParams(FrozenModel):
     r0_rep: float | None = param(
         None,
         "Spring rest length of repulsion/attraction (None: swarm.d_ref)",
+        title="Spring rest length",
+        toggle="Own spring length",
         unit="m",
         gt=0,
         live=True,
     )
-    p_rep: float = param(0.03, "Repulsion/attraction gain", unit="1/s", ge=0, le=10, live=True)
-    r0_fric: float = param(85.3, "Friction: distance of zero slack", unit="m", ge=0, live=True)
-    c_fric: float = param(0.05, "Friction gain C_fric", ge=0, le=10, live=True)
-    v_fric: float = param(0.63, "Friction: velocity slack", unit="m/s", ge=0, live=True)
-    p_fric: float = param(3.2, "Friction: braking-curve gain", unit="1/s", gt=0, live=True)
-    a_fric: float = param(
-        4.16, "Friction: braking-curve acceleration", unit="m/s^2", gt=0, live=True
+    p_rep: float = param(
+        0.03,
+        "Repulsion/attraction gain",
+        title="Repulsion gain",
+        unit="1/s",
+        ge=0,
+        le=10,
+        live=True,
     )
-    r0_shill: float = param(0.3, "Shill agents: distance of zero slack", unit="m", ge=0, live=True)
-    v_shill: float = param(13.6, "Shill agents: speed", unit="m/s", ge=0, live=True)
-    p_shill: float = param(3.55, "Shill agents: braking-curve gain", unit="1/s", gt=0, live=True)
+    r0_fric: float = param(
+        85.3,
+        "Friction: distance of zero slack",
+        title="Friction distance",
+        unit="m",
+        ge=0,
+        live=True,
+    )
+    c_fric: float = param(
+        0.05, "Friction gain C_fric", title="Friction gain", ge=0, le=10, live=True
+    )
+    v_fric: float = param(
+        0.63, "Friction: velocity slack", title="Friction slack speed", unit="m/s", ge=0, live=True
+    )
+    p_fric: float = param(
+        3.2,
+        "Friction: braking-curve gain",
+        title="Friction braking gain",
+        unit="1/s",
+        gt=0,
+        live=True,
+    )
+    a_fric: float = param(
+        4.16,
+        "Friction: braking-curve acceleration",
+        title="Friction braking acceleration",
+        unit="m/s^2",
+        gt=0,
+        live=True,
+    )
+    r0_shill: float = param(
+        0.3,
+        "Shill agents: distance of zero slack",
+        title="Obstacle margin",
+        unit="m",
+        ge=0,
+        live=True,
+    )
+    v_shill: float = param(
+        13.6, "Shill agents: speed", title="Obstacle avoidance speed", unit="m/s", ge=0, live=True
+    )
+    p_shill: float = param(
+        3.55,
+        "Shill agents: braking-curve gain",
+        title="Obstacle braking gain",
+        unit="1/s",
+        gt=0,
+        live=True,
+    )
     a_shill: float = param(
-        3.02, "Shill agents: braking-curve acceleration", unit="m/s^2", gt=0, live=True
+        3.02,
+        "Shill agents: braking-curve acceleration",
+        title="Obstacle braking acceleration",
+        unit="m/s^2",
+        gt=0,
+        live=True,
     )
 
 

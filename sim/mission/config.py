@@ -50,9 +50,16 @@ class MissionSimParams(TimeParams):
     ``sample_period``."""
 
     end_time: float = param(
-        100.0, "Simulated duration (GUI Drone's default)", unit="s", gt=0, le=86_400
+        100.0,
+        "Simulated duration (GUI Drone's default)",
+        title="Duration",
+        unit="s",
+        gt=0,
+        le=86_400,
     )
-    seed: int = param(5, "Random seed (start position, RRT, wind)", ge=0, le=2**32 - 1)
+    seed: int = param(
+        5, "Random seed (start position, RRT, wind)", title="Random seed", ge=0, le=2**32 - 1
+    )
 
 
 class MissionParams(FrozenModel):
@@ -63,58 +70,102 @@ class MissionParams(FrozenModel):
     not given, the path type's SwarmLab set is used (§14.2).
     """
 
-    drone: Literal["quadcopter", "fixed_wing"] = param("quadcopter", "Drone type")
+    drone: Literal["quadcopter", "fixed_wing"] = param(
+        "quadcopter", "Drone type", title="Drone type"
+    )
     guidance: Literal["controller", "path_follower", "path_manager", "path_planner"] = param(
         "controller",
         "Guidance level: test commands, a fixed path, waypoints through a manager, or a planner",
+        title="Guidance",
     )
     path: Literal["fillet", "dubins", "straight_rrt"] = param(
         "dubins",
         "Path type: lines with fillets, Dubins curves (fixed wing), or an RRT through the city "
         "(planner only)",
+        title="Path type",
     )
     waypoints: list[tuple[float, ...]] | None = param(
-        None, "Waypoints (n, e, d [m], χ [deg], Va [m/s]); None: SwarmLab's set for the path"
+        None,
+        "Waypoints (n, e, d [m], χ [deg], Va [m/s]); None: SwarmLab's set for the path",
+        title="Waypoints",
     )
     follower_path: Literal["line", "orbit"] = param(
-        "line", "Path of the follower: SwarmLab's fixed line or orbit"
+        "line", "Path of the follower: SwarmLab's fixed line or orbit", title="Follower path"
     )
-    line_origin: Vector3 = param((0.0, 0.0, -100.0), "Follower line: a point, NED", unit="m")
-    line_direction: Vector3 = param((0.5, 1.0, 0.0), "Follower line: direction, NED")
-    orbit_centre: Vector3 = param((1.0, 1.0, -100.0), "Follower orbit: centre, NED", unit="m")
-    orbit_radius: float = param(400.0, "Follower orbit: radius", unit="m", gt=0)
-    orbit_turn: Literal[1, -1] = param(1, "Follower orbit: +1 clockwise, -1 counter-clockwise")
+    line_origin: Vector3 = param(
+        (0.0, 0.0, -100.0), "Follower line: a point, NED", title="Point of the line", unit="m"
+    )
+    line_direction: Vector3 = param(
+        (0.5, 1.0, 0.0), "Follower line: direction, NED", title="Direction of the line"
+    )
+    orbit_centre: Vector3 = param(
+        (1.0, 1.0, -100.0), "Follower orbit: centre, NED", title="Orbit centre", unit="m"
+    )
+    orbit_radius: float = param(
+        400.0, "Follower orbit: radius", title="Orbit radius", unit="m", gt=0
+    )
+    orbit_turn: Literal[1, -1] = param(
+        1, "Follower orbit: +1 clockwise, -1 counter-clockwise", title="Orbit direction"
+    )
     airspeed: float | None = param(
-        None, "Path speed (None: 35 m/s fixed wing, 5 m/s quadcopter)", unit="m/s", gt=0
+        None,
+        "Path speed (None: 35 m/s fixed wing, 5 m/s quadcopter)",
+        title="Path speed",
+        toggle="Own path speed",
+        unit="m/s",
+        gt=0,
     )
     start_position: Vector3 | None = param(
         None,
         "Start, NED (None: SwarmLab's, i.e. random in 300×300×100 m for the controller, "
         "(0, 0, -100) follower, (0, 0, -70) manager, (0, 0, -30) planner)",
+        title="Start position",
         unit="m",
     )
     start_course: float | None = param(
-        None, "Initial heading (None: along the first leg of the path)", unit="deg"
+        None,
+        "Initial heading (None: along the first leg of the path)",
+        title="Start heading",
+        toggle="Own start heading",
+        unit="deg",
     )
-    wind_level: float = param(0.0, "Steady + turbulent wind level", unit="%", ge=0, le=100,
-                              live=True)  # fmt: skip
-    gust_level: float = param(0.0, "Gust level", unit="%", ge=0, le=100, live=True)
+    wind_level: float = param(
+        0.0, "Steady + turbulent wind level", title="Wind", unit="%", ge=0, le=100, live=True
+    )
+    gust_level: float = param(0.0, "Gust level", title="Gusts", unit="%", ge=0, le=100, live=True)
     building_shape: Literal["cylinder", "box"] = param(
-        "cylinder", "Footprint of the city's buildings for the RRT and drawing"
+        "cylinder",
+        "Footprint of the city's buildings for the RRT and drawing",
+        title="Building shape",
     )
-    rrt_altitude: float = param(100.0, "Altitude of the RRT path", unit="m")
+    rrt_altitude: float = param(
+        100.0, "Altitude of the RRT path", title="Planner altitude", unit="m"
+    )
     rrt_segment_length: float | None = param(
-        None, "Longest RRT edge (None: map width / 40, SwarmLab's 100 m)", unit="m", gt=0
+        None,
+        "Longest RRT edge (None: map width / 40, SwarmLab's 100 m)",
+        title="Longest planner edge",
+        toggle="Own longest planner edge",
+        unit="m",
+        gt=0,
     )
     rrt_clearance: float | None = param(
         None,
         "Distance the RRT path keeps from buildings (None: turn radius + 10 m)",
+        title="Planner clearance",
+        toggle="Own planner clearance",
         unit="m",
         ge=0,
     )
-    rrt_max_iterations: int = param(20_000, "RRT samples before giving up", ge=1, le=10**6)
+    rrt_max_iterations: int = param(
+        20_000, "RRT samples before giving up", title="Planner samples", ge=1, le=10**6
+    )
     wing_test_airspeed: float = param(
-        35.0, "Q20: airspeed of the fixed-wing test command (SwarmLab: 0)", unit="m/s", ge=0
+        35.0,
+        "Q20: airspeed of the fixed-wing test command (SwarmLab: 0)",
+        title="Airspeed of the test command",
+        unit="m/s",
+        ge=0,
     )
     follower: FollowerParams = FollowerParams()
 

@@ -27,21 +27,68 @@ class BatteryParams(FrozenModel):
     P(rpm) = p0 (p1 rpm² + p2 rpm⁴ + p3 rpm⁶ + p4 rpm⁸) per motor.
     """
 
-    e0: float = param(12.69, "Voltage polynomial: constant term", unit="V")
-    e1: float = param(-3.14, "Voltage polynomial: linear term in Q/Qf", unit="V")
-    e2: float = param(1.58, "Voltage polynomial: quadratic term in (Q/Qf)²", unit="V")
-    A: float = param(1.53, "Amplitude of the end-of-charge voltage drop", unit="V", ge=0)
-    B: float = param(29.89, "Rate of the end-of-charge voltage drop", unit="1/Ah", ge=0)
-    V0: float = param(12.59, "Initial voltage", unit="V", gt=0, le=1000)
-    Q0: float = param(0.034, "Initially consumed charge", unit="Ah", ge=0)
-    Qf: float = param(1.20, "Full capacity", unit="Ah", gt=0)
-    R: float = param(0.061, "Internal resistance", unit="ohm", ge=0)
-    power_board: float = param(0.0, "Constant power of the electronics", unit="W", ge=0)
-    p0: float = param(0.73, "Motor power polynomial: overall factor", ge=0)
-    p1: float = param(1.31e-7, "Motor power polynomial: rpm² coefficient", unit="W/rpm^2")
-    p2: float = param(4.03e-15, "Motor power polynomial: rpm⁴ coefficient", unit="W/rpm^4")
-    p3: float = param(-1.22e-23, "Motor power polynomial: rpm⁶ coefficient", unit="W/rpm^6")
-    p4: float = param(1.65e-31, "Motor power polynomial: rpm⁸ coefficient", unit="W/rpm^8")
+    e0: float = param(
+        12.69, "Voltage polynomial: constant term", title="Voltage: constant term", unit="V"
+    )
+    e1: float = param(
+        -3.14, "Voltage polynomial: linear term in Q/Qf", title="Voltage: linear term", unit="V"
+    )
+    e2: float = param(
+        1.58,
+        "Voltage polynomial: quadratic term in (Q/Qf)²",
+        title="Voltage: quadratic term",
+        unit="V",
+    )
+    A: float = param(
+        1.53,
+        "Amplitude of the end-of-charge voltage drop",
+        title="End-of-charge voltage drop",
+        unit="V",
+        ge=0,
+    )
+    B: float = param(
+        29.89,
+        "Rate of the end-of-charge voltage drop",
+        title="Rate of the end-of-charge drop",
+        unit="1/Ah",
+        ge=0,
+    )
+    V0: float = param(12.59, "Initial voltage", title="Initial voltage", unit="V", gt=0, le=1000)
+    Q0: float = param(
+        0.034, "Initially consumed charge", title="Charge used at the start", unit="Ah", ge=0
+    )
+    Qf: float = param(1.20, "Full capacity", title="Full capacity", unit="Ah", gt=0)
+    R: float = param(0.061, "Internal resistance", title="Internal resistance", unit="ohm", ge=0)
+    power_board: float = param(
+        0.0, "Constant power of the electronics", title="Power of the electronics", unit="W", ge=0
+    )
+    p0: float = param(
+        0.73, "Motor power polynomial: overall factor", title="Motor power: overall factor", ge=0
+    )
+    p1: float = param(
+        1.31e-7,
+        "Motor power polynomial: rpm² coefficient",
+        title="Motor power: second-order term",
+        unit="W/rpm^2",
+    )
+    p2: float = param(
+        4.03e-15,
+        "Motor power polynomial: rpm⁴ coefficient",
+        title="Motor power: fourth-order term",
+        unit="W/rpm^4",
+    )
+    p3: float = param(
+        -1.22e-23,
+        "Motor power polynomial: rpm⁶ coefficient",
+        title="Motor power: sixth-order term",
+        unit="W/rpm^6",
+    )
+    p4: float = param(
+        1.65e-31,
+        "Motor power polynomial: rpm⁸ coefficient",
+        title="Motor power: eighth-order term",
+        unit="W/rpm^8",
+    )
 
     @model_validator(mode="after")
     def _charge_below_capacity(self) -> BatteryParams:
@@ -69,67 +116,185 @@ class QuadcopterParams(FrozenModel):
       ω T_s, consistent with the per-step command difference, so D ≈ ω_c − ω as designed.
     """
 
-    mass: float = param(0.468 / math.sqrt(2.5), "Mass m", unit="kg", gt=0, le=1000)
-    J_x: float = param(0.004856, "Moment of inertia about body x", unit="kg m^2", gt=0)
-    J_y: float = param(0.004856, "Moment of inertia about body y", unit="kg m^2", gt=0)
-    J_z: float = param(0.008801, "Moment of inertia about body z", unit="kg m^2", gt=0)
-    J_xz: float = param(0.0, "Product of inertia J_xz", unit="kg m^2")
-    l_arm: float = param(0.225, "Arm length (centre to motor)", unit="m", gt=0, le=10)
-    k_omega: float = param(2000 / 2.5, "Maximum motor speed (δ = 1)", unit="rad/s", gt=0)
-    C_prop: float = param(2.98e-6, "Thrust coefficient, T = C_prop ω²", unit="N s^2", gt=0)
-    CD: float = param(1.14e-7, "Yaw drag-torque coefficient, τ = CD ω²", unit="N m s^2", gt=0)
-    drag_area: float = param(0.08, "Area of the quadratic air drag", unit="m^2", ge=0)
-    A_x: float = param(0.25, "Linear drag along x (gain formulas only)", unit="kg/s", ge=0)
-    A_y: float = param(0.25, "Linear drag along y (gain formulas only)", unit="kg/s", ge=0)
-    A_z: float = param(0.25, "Linear drag along z (gain formulas only)", unit="kg/s", ge=0)
-    gravity: float = param(9.81, "Gravitational acceleration g", unit="m/s^2", gt=0, le=100)
-    rho: float = param(1.2682, "Air density ρ", unit="kg/m^3", ge=0, le=100)
+    mass: float = param(0.468 / math.sqrt(2.5), "Mass m", title="Mass", unit="kg", gt=0, le=1000)
+    J_x: float = param(
+        0.004856,
+        "Moment of inertia about body x",
+        title="Inertia about the body x axis",
+        unit="kg m^2",
+        gt=0,
+    )
+    J_y: float = param(
+        0.004856,
+        "Moment of inertia about body y",
+        title="Inertia about the body y axis",
+        unit="kg m^2",
+        gt=0,
+    )
+    J_z: float = param(
+        0.008801,
+        "Moment of inertia about body z",
+        title="Inertia about the body z axis",
+        unit="kg m^2",
+        gt=0,
+    )
+    J_xz: float = param(0.0, "Product of inertia J_xz", title="Product of inertia", unit="kg m^2")
+    l_arm: float = param(
+        0.225, "Arm length (centre to motor)", title="Arm length", unit="m", gt=0, le=10
+    )
+    k_omega: float = param(
+        2000 / 2.5, "Maximum motor speed (δ = 1)", title="Top motor speed", unit="rad/s", gt=0
+    )
+    C_prop: float = param(
+        2.98e-6, "Thrust coefficient, T = C_prop ω²", title="Thrust coefficient", unit="N s^2", gt=0
+    )
+    CD: float = param(
+        1.14e-7,
+        "Yaw drag-torque coefficient, τ = CD ω²",
+        title="Yaw drag coefficient",
+        unit="N m s^2",
+        gt=0,
+    )
+    drag_area: float = param(
+        0.08, "Area of the quadratic air drag", title="Drag area", unit="m^2", ge=0
+    )
+    A_x: float = param(
+        0.25,
+        "Linear drag along x (gain formulas only)",
+        title="Linear drag along x",
+        unit="kg/s",
+        ge=0,
+    )
+    A_y: float = param(
+        0.25,
+        "Linear drag along y (gain formulas only)",
+        title="Linear drag along y",
+        unit="kg/s",
+        ge=0,
+    )
+    A_z: float = param(
+        0.25,
+        "Linear drag along z (gain formulas only)",
+        title="Linear drag along z",
+        unit="kg/s",
+        ge=0,
+    )
+    gravity: float = param(
+        9.81, "Gravitational acceleration g", title="Gravity", unit="m/s^2", gt=0, le=100
+    )
+    rho: float = param(1.2682, "Air density ρ", title="Air density", unit="kg/m^3", ge=0, le=100)
 
-    zeta: float = param(0.7, "Damping ratio of every loop (SwarmLab's KSI_OPT)", gt=0, le=10)
-    omega_n_phi: float = param(4.0, "Natural frequency of the roll loop", unit="rad/s", gt=0)
-    omega_n_theta: float = param(4.0, "Natural frequency of the pitch loop", unit="rad/s", gt=0)
-    omega_n_psi: float = param(3.0, "Natural frequency of the yaw loop", unit="rad/s", gt=0)
-    omega_n_vd: float = param(5.0, "Natural frequency of the down-speed loop", unit="rad/s", gt=0)
-    omega_n_vn: float = param(1.0, "Natural frequency of the north-speed loop", unit="rad/s", gt=0)
-    omega_n_ve: float = param(1.0, "Natural frequency of the east-speed loop", unit="rad/s", gt=0)
+    zeta: float = param(
+        0.7, "Damping ratio of every loop (SwarmLab's KSI_OPT)", title="Damping ratio", gt=0, le=10
+    )
+    omega_n_phi: float = param(
+        4.0, "Natural frequency of the roll loop", title="Roll loop frequency", unit="rad/s", gt=0
+    )
+    omega_n_theta: float = param(
+        4.0, "Natural frequency of the pitch loop", title="Pitch loop frequency", unit="rad/s", gt=0
+    )
+    omega_n_psi: float = param(
+        3.0, "Natural frequency of the yaw loop", title="Yaw loop frequency", unit="rad/s", gt=0
+    )
+    omega_n_vd: float = param(
+        5.0,
+        "Natural frequency of the down-speed loop",
+        title="Down-speed loop frequency",
+        unit="rad/s",
+        gt=0,
+    )
+    omega_n_vn: float = param(
+        1.0,
+        "Natural frequency of the north-speed loop",
+        title="North-speed loop frequency",
+        unit="rad/s",
+        gt=0,
+    )
+    omega_n_ve: float = param(
+        1.0,
+        "Natural frequency of the east-speed loop",
+        title="East-speed loop frequency",
+        unit="rad/s",
+        gt=0,
+    )
     delta_uh: float = param(
         0.31,
         "Per-motor δ SwarmLab uses for the hover thrust u_h = 4 C_prop (k_omega δ)² in the "
         "horizontal gains",
+        title="Motor command for the hover thrust",
         gt=0,
         le=1,
     )
-    kp_h: float = param(1.5, "Altitude loop k_p (attitude autopilot)", unit="N/m")
-    ki_h: float = param(0.5, "Altitude loop k_i (attitude autopilot)", unit="N/(m s)")
-    kd_h: float = param(2.5, "Altitude loop k_d (attitude autopilot)", unit="N s/m")
-    tau_d: float = param(0.1, "Time constant of the derivative filter", unit="s", gt=0, le=10)
+    kp_h: float = param(
+        1.5,
+        "Altitude loop k_p (attitude autopilot)",
+        title="Altitude loop: proportional gain",
+        unit="N/m",
+    )
+    ki_h: float = param(
+        0.5,
+        "Altitude loop k_i (attitude autopilot)",
+        title="Altitude loop: integral gain",
+        unit="N/(m s)",
+    )
+    kd_h: float = param(
+        2.5,
+        "Altitude loop k_d (attitude autopilot)",
+        title="Altitude loop: derivative gain",
+        unit="N s/m",
+    )
+    tau_d: float = param(
+        0.1,
+        "Time constant of the derivative filter",
+        title="Derivative filter time",
+        unit="s",
+        gt=0,
+        le=10,
+    )
 
-    phi_max: float = param(40.0, "Largest roll command", unit="deg", gt=0, lt=90)
-    theta_max: float = param(40.0, "Largest pitch command", unit="deg", gt=0, lt=90)
+    phi_max: float = param(
+        40.0, "Largest roll command", title="Largest roll command", unit="deg", gt=0, lt=90
+    )
+    theta_max: float = param(
+        40.0, "Largest pitch command", title="Largest pitch command", unit="deg", gt=0, lt=90
+    )
     thrust_max: float = param(
         800.0,
         "Thrust limit of the PID loops (SwarmLab sets it to k_omega, so it never acts)",
+        title="Thrust limit",
         unit="N",
         gt=0,
     )
-    torque_max: float = param(100.0, "Torque limit of the attitude loops", unit="N m", gt=0)
-    delta_max: float = param(1.0, "Largest normalised motor speed δ", gt=0, le=1)
+    torque_max: float = param(
+        100.0, "Torque limit of the attitude loops", title="Torque limit", unit="N m", gt=0
+    )
+    delta_max: float = param(
+        1.0, "Largest normalised motor speed δ", title="Largest motor command", gt=0, le=1
+    )
 
     start: Literal["hover", "swarmlab"] = param(
         "hover",
         "Q19: start with the hover thrust ('hover') or, as SwarmLab, with every PID loop at "
         "zero, so the drones first fall ('swarmlab')",
+        title="Start",
     )
     rate_feedback: Literal["swarmlab", "per_step"] = param(
         "swarmlab",
         "Q11: body-rate feedback of the attitude derivative terms: SwarmLab's ω π/180 or "
         "ω T_s (consistent with the per-step command difference)",
+        title="Body-rate feedback",
     )
     n_substeps: int = param(
-        10, "Bogacki–Shampine substeps per step (SwarmLab's ode23 takes 10)", ge=1, le=1000
+        10,
+        "Bogacki–Shampine substeps per step (SwarmLab's ode23 takes 10)",
+        title="Solver substeps per step",
+        ge=1,
+        le=1000,
     )
     backend: Literal["numba", "numpy"] = param(
-        "numba", "Compiled per-drone kernel ('numba') or the vectorised reference ('numpy')"
+        "numba",
+        "Compiled per-drone kernel ('numba') or the vectorised reference ('numpy')",
+        title="Computation",
     )
     battery: BatteryParams = BatteryParams()
 
