@@ -15,7 +15,7 @@ from fastapi_offline import FastAPIOffline
 import sim
 from server.access import AccessPolicy
 from server.api.errors import install_error_handlers
-from server.api.guard import GuardMiddleware, authorize
+from server.api.guard import GuardMiddleware, authorize, document_access
 from server.api.middleware import AccessLogMiddleware, BodyLimitMiddleware
 from server.api.routes import health, presets, runs
 from server.api.routes import live as live_routes
@@ -81,6 +81,7 @@ def create_app(
     for module in (runs, presets, live_routes):
         app.include_router(module.router, dependencies=[Depends(authorize)])
     app.include_router(health.router)
+    document_access(app)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

@@ -1,7 +1,10 @@
 """Error answers: every bad input is a 422 naming the field and the reason, never a 500.
 
 A store past its quota (:class:`~server.store.StoreFull`, from any route) is a 507 whose
-``detail`` gives the quota, the current size and the runs to delete.
+``detail`` gives the quota, the current size and the runs to delete. Every other error's body
+is ``{"detail": "..."}`` (:class:`~server.api.schemas.ErrorBody`); :func:`error_response`
+documents one in a route's ``responses``, and :func:`install_error_handlers` documents the 422
+body and the request body limit (413) on every operation of the OpenAPI schema.
 
 Body of a 422: ``{"detail": [{"loc": [...], "field": "sim.end_time", "msg": "...", "type":
 "..."}]}``, the shape FastAPI uses, plus ``field``, the dotted path inside the request part
@@ -22,12 +25,52 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.routing import APIRoute
 
+from server.api.columnar import split_names, unknown_series
+from server.api.schemas import SERIES_PATTERN, ErrorBody, ValidationErrorBody
 from server.store import StoreFull
 from sim.config import ConfigError
 
 log = logging.getLogger(__name__)
 
 _PATH_PREFIX = re.compile(r"^([A-Za-z_][\w]*(?:\.[\w]+)*): (.*)$", re.DOTALL)
+_SERIES = re.compile(SERIES_PATTERN)
+
+WRITE_METHODS = frozenset(("post", "put", "patch", "delete"))
+
+RETRY_AFTER = {
+    "Retry-After": {
+        "description": "Seconds to wait before trying again",
+        "schema": {"type": "integer", "minimum": 0},
+    }
+}
+
+
+def error_response(description: str, *, headers: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A ``responses`` entry of an error answer: its meaning and the ``{"detail"}`` body."""
+    entry: dict[str, Any] = {"model": ErrorBody, "description": description}
+    if headers:
+        entry["headers"] = headers
+    return entry
+
+
+STORE_FULL = error_response(
+    "The run store is at its quota (SWARMLAB_MAX_STORE_BYTES): the detail gives the quota, "
+    "the current size and the largest runs to delete"
+)
+
+VALIDATION_DESCRIPTION = "Refused input: the detail lists each problem with its field and reason"
+
+
+def series_names(values: list[str] | None) -> list[str]:
+    """The series a ``series`` query asks for (default: all); a 422 for an unknown name or a
+    value that is not a comma-separated list of names."""
+    names = split_names(values)
+    unknown = unknown_series(names)
+    malformed = [value for value in values or () if not _SERIES.match(value)]
+    if unknown or malformed:
+        msg = f"unknown series {unknown}" if unknown else f"malformed series list {malformed}"
+        raise RequestValidationError([{"loc": ("query", "series"), "msg": msg, "type": "enum"}])
+    return names
 
 
 def _reject_constant(name: str) -> Any:
@@ -116,7 +159,75 @@ async def _unexpected_handler(request: Request, exc: Exception) -> JSONResponse:
 
 def install_error_handlers(app: FastAPI) -> None:
     """422 for every validation problem, 507 for a full store; a logged, generic 500 for
-    anything unexpected."""
+    anything unexpected. The OpenAPI schema documents the 422 body and the 413 of the body
+    limit (:func:`document_errors`)."""
     app.add_exception_handler(RequestValidationError, _validation_handler)
     app.add_exception_handler(StoreFull, _store_full_handler)
     app.add_exception_handler(Exception, _unexpected_handler)
+    extend_openapi(
+        app,
+        lambda schema: document_errors(
+            schema, max_body_bytes=getattr(app.state.settings, "max_body_bytes", None)
+        ),
+    )
+
+
+def extend_openapi(app: FastAPI, change: Callable[[dict[str, Any]], dict[str, Any]]) -> None:
+    """Make ``app.openapi()`` answer its schema passed once through ``change``."""
+    generate = app.openapi
+    done: list[dict[str, Any]] = []
+
+    def openapi() -> dict[str, Any]:
+        if not done:
+            done.append(change(generate()))
+        app.openapi_schema = done[0]
+        return done[0]
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
+def _ref(model: type[Any]) -> dict[str, Any]:
+    return {"application/json": {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}}}
+
+
+def _add_component(schema: dict[str, Any], model: type[Any]) -> None:
+    """Put ``model``'s JSON schema (and its definitions) into the components."""
+    components = schema.setdefault("components", {}).setdefault("schemas", {})
+    body = model.model_json_schema(ref_template="#/components/schemas/{model}")
+    for name, definition in body.pop("$defs", {}).items():
+        components.setdefault(name, definition)
+    components[model.__name__] = body
+
+
+def document_errors(schema: dict[str, Any], *, max_body_bytes: int | None) -> dict[str, Any]:
+    """``schema`` (an OpenAPI document) with this API's 422 body, ``{"detail": [...]}`` with
+    ``field``, in place of FastAPI's, and the 413 of a request body past the limit on every
+    write."""
+    _add_component(schema, ValidationErrorBody)
+    _add_component(schema, ErrorBody)
+    components = schema["components"]["schemas"]
+    for unused in ("HTTPValidationError", "ValidationError"):
+        components.pop(unused, None)
+    limit = f", {max_body_bytes:,} bytes here" if max_body_bytes else ""
+    for methods in schema.get("paths", {}).values():
+        for method, operation in methods.items():
+            responses = operation.setdefault("responses", {})
+            parameters = operation.get("parameters", [])
+            if "requestBody" not in operation and all(p["in"] == "path" for p in parameters):
+                # this API's path parameters are plain strings: nothing to refuse with 422
+                responses.pop("422", None)
+            if "422" in responses:
+                answer = responses["422"]
+                if answer.get("description") in (None, "", "Validation Error"):
+                    answer["description"] = VALIDATION_DESCRIPTION
+                answer["content"] = _ref(ValidationErrorBody)
+            if method in WRITE_METHODS:
+                responses.setdefault(
+                    "413",
+                    {
+                        "description": "The request body is larger than the server's limit "
+                        f"(SWARMLAB_MAX_BODY_BYTES{limit})",
+                        "content": _ref(ErrorBody),
+                    },
+                )
+    return schema

@@ -2,17 +2,34 @@
 
 Floats in responses are :data:`Finite`: NaN and infinities (an undefined metric, an unlimited
 speed) are sent as ``null``, since JSON has no such numbers.
+
+Request bodies are read strictly, as their JSON schema says: a number is a JSON number, a
+boolean ``true`` or ``false`` (``"0.1"`` or ``0`` for them is a 422, never coerced). The schema
+of an overrides mapping lists every dotted key with the schema of its value.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from collections.abc import Iterable, Mapping
 from datetime import UTC, datetime
+from functools import cache
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    WithJsonSchema,
+    field_validator,
+    model_validator,
+)
 
-from sim.config import Config, preset_names
+from sim.config import Config, ConfigError, format_validation_error, live_keys, preset_names
+from sim.metrics import METRIC_NAMES
 
 
 def _finite_or_none(value: Any) -> Any:
@@ -34,13 +51,127 @@ Timestamp = Annotated[datetime, BeforeValidator(_epoch_to_datetime)]
 
 RunStatus = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
 
-Overrides = Annotated[
-    dict[Annotated[str, Field(min_length=1, max_length=200)], Any],
-    Field(
-        max_length=500,
-        description='Dotted keys and values, e.g. {"sim.end_time": 5, "swarm.nb_agents": 10}',
-    ),
+MAX_OVERRIDES = 500
+"""Most keys in one overrides mapping."""
+
+
+def validate_strict(data: Mapping[str, Any]) -> Config:
+    """A Config from plain data, read as JSON in pydantic's strict mode: no value is coerced
+    (``"0.1"`` is not a number, ``0`` not a boolean). :class:`ConfigError` naming each field."""
+    try:
+        return Config.model_validate_json(json.dumps(data), strict=True)
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err)) from None
+
+
+def _inline(node: Any, defs: Mapping[str, Any]) -> Any:
+    """``node`` with every local ``$ref`` replaced by the definition it names."""
+    if isinstance(node, dict):
+        ref = node.get("$ref")
+        if isinstance(ref, str) and ref.startswith("#/$defs/"):
+            rest = {k: v for k, v in node.items() if k != "$ref"}
+            return {**_inline(defs[ref.rsplit("/", 1)[-1]], defs), **_inline(rest, defs)}
+        return {k: _inline(v, defs) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_inline(v, defs) for v in node]
+    return node
+
+
+@cache
+def override_schemas() -> dict[str, dict[str, Any]]:
+    """Every dotted key of a Config (``sim.dt``, ``quadcopter.battery.Q0``, and the sections
+    themselves) with the JSON schema of its value."""
+    schema = Config.model_json_schema()
+    defs = schema.get("$defs", {})
+    keys: dict[str, dict[str, Any]] = {}
+
+    def visit(properties: Mapping[str, Any], prefix: str) -> None:
+        for name, prop in properties.items():
+            key = f"{prefix}{name}"
+            ref = prop.get("$ref")
+            if isinstance(ref, str):
+                section = defs[ref.rsplit("/", 1)[-1]]
+                keys[key] = {
+                    "type": "object",
+                    "description": f"The whole section {key}, its keys as in a configuration",
+                }
+                visit(section.get("properties", {}), f"{key}.")
+            else:
+                keys[key] = {k: v for k, v in _inline(prop, defs).items() if k != "default"}
+
+    visit(schema["properties"], "")
+    return keys
+
+
+def overrides_schema(keys: Iterable[str] | None = None, *, plugins: bool = True) -> dict[str, Any]:
+    """The JSON schema of an overrides mapping limited to ``keys`` (default: every key)."""
+    known = override_schemas()
+    names = list(known) if keys is None else list(keys)
+    schema: dict[str, Any] = {
+        "type": "object",
+        "properties": {name: known[name] for name in names},
+        "additionalProperties": False,
+        "propertyNames": {"minLength": 1, "maxLength": 200},
+        "maxProperties": MAX_OVERRIDES,
+    }
+    if plugins:
+        schema["patternProperties"] = {
+            r"^plugins\.[^.]+$": {
+                "type": "object",
+                "description": "The parameters of a plug-in algorithm (plugins.<algorithm>)",
+            },
+            r"^plugins\.[^.]+\..+$": {
+                "description": "One parameter of a plug-in algorithm; the algorithm's model "
+                "validates it"
+            },
+        }
+    return schema
+
+
+def _overrides(keys: Iterable[str] | None, description: str, *, plugins: bool = True) -> Any:
+    return Annotated[
+        dict[Annotated[str, Field(min_length=1, max_length=200)], Any],
+        Field(max_length=MAX_OVERRIDES, description=description),
+        WithJsonSchema({**overrides_schema(keys, plugins=plugins), "description": description}),
+    ]
+
+
+Overrides = _overrides(
+    None,
+    'Dotted keys and values, e.g. {"sim.end_time": 5, "swarm.nb_agents": 10}: any field of a '
+    "configuration (`config`), or a whole section; validated together with the rest of the "
+    "configuration and this server's limits",
+)
+LiveChanges = _overrides(
+    live_keys(),
+    'Dotted keys of live parameters and values, e.g. {"swarm.v_ref": 4}; the other fields need '
+    "POST /api/live/restart",
+    plugins=False,
+)
+
+PresetName = Annotated[str, WithJsonSchema({"type": "string", "enum": preset_names()})]
+"""A shipped preset's name (a str, checked by the route: others are refused with a message)."""
+
+SeriesColumn = Literal["time", *METRIC_NAMES]  # type: ignore[valid-type]
+
+_NAME = "(?:" + "|".join(sorted(METRIC_NAMES, key=len, reverse=True)) + ")"
+SERIES_PATTERN = f"^[ ,]*(?:{_NAME}(?: *,[ ,]*{_NAME})*)?[ ,]*$"
+"""One ``series`` query value: metric names separated by commas (spaces around them and
+empty items are ignored; nothing at all means every series)."""
+
+SeriesNames = list[
+    Annotated[
+        str,
+        WithJsonSchema(
+            {
+                "type": "string",
+                "pattern": SERIES_PATTERN,
+                "description": "Metric names, comma-separated: " + ", ".join(METRIC_NAMES),
+            }
+        ),
+    ]
 ]
+"""The ``series`` query parameter: repeated, each value one or several names."""
 
 
 class RunCreate(BaseModel):
@@ -53,12 +184,14 @@ class RunCreate(BaseModel):
         },
     )
 
-    preset: str | None = Field(
+    preset: PresetName | None = Field(
         None, max_length=200, description="Name of a shipped preset (GET /api/presets)"
     )
     overrides: Overrides = {}
     config: Config | None = Field(
-        None, description="A complete configuration (the same model as the presets)"
+        None,
+        description="A complete configuration (the same model as the presets); its fields "
+        "are validated together and against this server's limits",
     )
 
     @field_validator("preset")
@@ -66,6 +199,13 @@ class RunCreate(BaseModel):
     def _known_preset(cls, value: str | None) -> str | None:
         if value is not None and value not in preset_names():
             raise ValueError(f"unknown preset {value!r}; known: {', '.join(preset_names())}")
+        return value
+
+    @field_validator("config", mode="before")
+    @classmethod
+    def _strict_config(cls, value: Any) -> Any:
+        if isinstance(value, dict):
+            return Config.model_validate_json(json.dumps(value), strict=True)
         return value
 
     @model_validator(mode="after")
@@ -199,12 +339,16 @@ class LiveStatus(BaseModel):
     config: dict[str, Any]
 
 
+Vector = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+"""Three coordinates (north, east, down), ``null`` where not finite."""
+
+
 class LiveAgents(BaseModel):
     """Positions and velocities of the live swarm, NED."""
 
     time: float
-    pos: list[tuple[Finite, Finite, Finite]] = Field(description="(N, 3) [m]")
-    vel: list[tuple[Finite, Finite, Finite]] = Field(description="(N, 3) [m/s]")
+    pos: list[Vector] = Field(description="(N, 3) [m]")
+    vel: list[Vector] = Field(description="(N, 3) [m/s]")
     colliding: list[bool]
 
 
@@ -213,7 +357,7 @@ class LiveParamsUpdate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    changes: Overrides
+    changes: LiveChanges
 
 
 class LiveRestart(BaseModel):
@@ -230,7 +374,7 @@ class LiveConfig(BaseModel):
     config: dict[str, Any]
 
 
-ColumnarSeries = dict[str, list[Finite]]
+ColumnarSeries = dict[SeriesColumn, list[Finite]]
 """``{"time": [...], "order": [...], ...}``: one list per series, aligned on ``time``."""
 
 
@@ -238,6 +382,31 @@ class Trajectory(BaseModel):
     """Sampled positions and velocities of a run, NED."""
 
     time: list[Finite] = Field(description="(T,) [s]")
-    pos: list[list[tuple[Finite, Finite, Finite]]] = Field(description="(T, N, 3) [m]")
-    vel: list[list[tuple[Finite, Finite, Finite]]] = Field(description="(T, N, 3) [m/s]")
+    pos: list[list[Vector]] = Field(description="(T, N, 3) [m]")
+    vel: list[list[Vector]] = Field(description="(T, N, 3) [m/s]")
     colours: list[int] = Field(description="(N,) colour index 0..15 of each agent")
+
+
+class ErrorBody(BaseModel):
+    """The body of every error answer but a 422."""
+
+    detail: str = Field(description="What was refused and why, in plain words")
+
+
+class ValidationProblem(BaseModel):
+    """One problem of a request refused with 422."""
+
+    loc: list[str | int] = Field(
+        description="Where: the request part (body, query, path), then the path inside it"
+    )
+    field: str = Field(
+        description="The dotted path inside the request part ('' for the whole body)"
+    )
+    msg: str = Field(description="The reason")
+    type: str = Field(description="A machine-readable kind of problem")
+
+
+class ValidationErrorBody(BaseModel):
+    """The body of a 422: every problem found in the request."""
+
+    detail: list[ValidationProblem]

@@ -7,18 +7,18 @@ from typing import Annotated, Any, TypeVar
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
-from fastapi.exceptions import RequestValidationError
 
-from server.api.columnar import (
-    columns,
-    json_response,
-    split_names,
-    to_json_list,
-    unknown_series,
-)
+from server.api.columnar import columns, json_response, to_json_list
 from server.api.columnar import window as time_window
 from server.api.deps import LiveDep, SettingsDep, StoreDep
-from server.api.errors import StrictJSONRoute, config_error
+from server.api.errors import (
+    RETRY_AFTER,
+    STORE_FULL,
+    StrictJSONRoute,
+    config_error,
+    error_response,
+    series_names,
+)
 from server.api.guard import published
 from server.api.schemas import (
     ColumnarSeries,
@@ -28,11 +28,24 @@ from server.api.schemas import (
     LiveRestart,
     LiveStatus,
     RunAccepted,
+    SeriesNames,
+    validate_strict,
 )
 from server.runs import check_limits
-from sim.config import ConfigError, apply_overrides, validate_config
+from sim.config import ConfigError, apply_overrides
 
-router = APIRouter(prefix="/api/live", tags=["live"], route_class=StrictJSONRoute)
+router = APIRouter(
+    prefix="/api/live",
+    tags=["live"],
+    route_class=StrictJSONRoute,
+    responses={404: error_response("This server has no live simulation")},
+)
+
+BUSY = {
+    503: error_response(
+        "The simulation thread did not take the control within 10 s", headers=RETRY_AFTER
+    )
+}
 
 MAX_STEPS_PER_REQUEST = 10_000
 """Most steps one ``POST /api/live/step`` asks for (they run in batches, between which the
@@ -79,42 +92,35 @@ def live_agents(live: LiveDep) -> Response:
 @router.get("/metrics", response_model=ColumnarSeries)
 def live_metrics(
     live: LiveDep,
-    series: Annotated[list[str] | None, Query()] = None,
+    series: Annotated[
+        SeriesNames | None,
+        Query(description="Series to return (repeat or comma-separate; default: all)"),
+    ] = None,
     max_points: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
 ) -> Response:
     """The series recorded since the last reset, columnar as ``/api/runs/{id}/metrics`` (as
     last published; never waits for the simulation)."""
-    names = split_names(series)
-    if unknown_series(names):
-        raise RequestValidationError(
-            [
-                {
-                    "loc": ("query", "series"),
-                    "msg": f"unknown series {unknown_series(names)}",
-                    "type": "enum",
-                }
-            ]
-        )
+    names = series_names(series)
     record = live.record()
     data = {"time": record.time, **record.series}
     return json_response(columns(data, names, time_window(record.time, max_points=max_points)))
 
 
-@router.post("/play", response_model=LiveStatus)
+@router.post("/play", response_model=LiveStatus, responses=BUSY)
 def live_play(live: LiveDep) -> dict[str, Any]:
     """Resume stepping."""
     _control(live.play)
     return live_status(live)
 
 
-@router.post("/pause", response_model=LiveStatus)
+@router.post("/pause", response_model=LiveStatus, responses=BUSY)
 def live_pause(live: LiveDep) -> dict[str, Any]:
     """Stop stepping (steps requested and not taken are dropped); the state is kept."""
     _control(live.pause)
     return live_status(live)
 
 
-@router.post("/step", response_model=LiveStatus)
+@router.post("/step", response_model=LiveStatus, responses=BUSY)
 def live_step(
     live: LiveDep, n: Annotated[int, Query(ge=1, le=MAX_STEPS_PER_REQUEST)] = 1
 ) -> dict[str, Any]:
@@ -124,17 +130,28 @@ def live_step(
     return live_status(live)
 
 
-@router.post("/reset", response_model=LiveStatus)
+@router.post("/reset", response_model=LiveStatus, responses=BUSY)
 def live_reset(live: LiveDep) -> dict[str, Any]:
     """Start over from t = 0 with the current configuration."""
     _control(live.reset)
     return live_status(live)
 
 
-@router.patch("/params", response_model=LiveConfig)
+@router.patch(
+    "/params",
+    response_model=LiveConfig,
+    responses={
+        **BUSY,
+        422: {
+            "description": "Refused changes: an unknown or non-live key, a value of the wrong "
+            "type or out of range, or values that do not fit the rest of the configuration"
+        },
+    },
+)
 def live_params(body: LiveParamsUpdate, live: LiveDep) -> dict[str, Any]:
     """Change live parameters (``swarm.v_ref``, ``swarm.d_ref``...) between two steps."""
     try:
+        validate_strict(apply_overrides(live.config.model_dump(mode="python"), body.changes))
         config = _control(lambda: live.set_params(body.changes))
     except ConfigError as err:
         raise config_error(
@@ -143,7 +160,18 @@ def live_params(body: LiveParamsUpdate, live: LiveDep) -> dict[str, Any]:
     return {"config": config.model_dump(mode="json")}
 
 
-@router.post("/restart", response_model=LiveConfig)
+@router.post(
+    "/restart",
+    response_model=LiveConfig,
+    responses={
+        **BUSY,
+        422: {
+            "description": "Refused changes: an unknown key, a value of the wrong type or out "
+            "of range, fields that do not fit together, a swarm past this server's limits or "
+            "one that cannot be built"
+        },
+    },
+)
 def live_restart(body: LiveRestart, live: LiveDep, settings: SettingsDep) -> dict[str, Any]:
     """Restart from t = 0 with changes to any field (agents, map, seed...).
 
@@ -151,7 +179,7 @@ def live_restart(body: LiveRestart, live: LiveDep, settings: SettingsDep) -> dic
     cannot be built (agents that cannot be placed): the running simulation is then untouched.
     """
     try:
-        config = validate_config(
+        config = validate_strict(
             apply_overrides(live.config.model_dump(mode="python"), body.overrides)
         )
         check_limits(config, settings)
@@ -161,7 +189,12 @@ def live_restart(body: LiveRestart, live: LiveDep, settings: SettingsDep) -> dic
     return {"config": config.model_dump(mode="json")}
 
 
-@router.post("/save", status_code=201, response_model=RunAccepted)
+@router.post(
+    "/save",
+    status_code=201,
+    response_model=RunAccepted,
+    responses={201: {"description": "Stored as a done run"}, 507: STORE_FULL},
+)
 async def live_save(request: Request, live: LiveDep, store: StoreDep) -> RunAccepted:
     """Store what the live simulation recorded since its last reset as a ``done`` run (as
     last published, with the configuration it ran with; never waits for the simulation)."""

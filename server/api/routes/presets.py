@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from functools import cache
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Path
 
-from server.api.schemas import PresetPublic, PresetSummary
+from server.api.errors import error_response
+from server.api.schemas import PresetName, PresetPublic, PresetSummary
 from sim.config import load_config, preset_names, read_preset
 
 router = APIRouter(prefix="/api/presets", tags=["presets"])
@@ -34,8 +35,14 @@ def list_presets() -> list[dict[str, Any]]:
     return [_preset(name) for name in preset_names()]
 
 
-@router.get("/{name}", response_model=PresetPublic)
-def get_preset(name: str) -> dict[str, Any]:
+@router.get(
+    "/{name}",
+    response_model=PresetPublic,
+    responses={404: error_response("No shipped preset of this name")},
+)
+def get_preset(
+    name: Annotated[PresetName, Path(description="One of GET /api/presets")],
+) -> dict[str, Any]:
     """A preset's file content and the full configuration it resolves to."""
     if name not in preset_names():
         raise HTTPException(404, f"no preset {name!r}; known: {', '.join(preset_names())}")

@@ -16,14 +16,19 @@ from server.api.columnar import (
     columns,
     frames_within,
     json_response,
-    split_names,
     to_json_list,
     trajectory_json_bytes,
-    unknown_series,
 )
 from server.api.columnar import window as time_window
 from server.api.deps import ManagerDep, SettingsDep, StoreDep
-from server.api.errors import StrictJSONRoute, config_error
+from server.api.errors import (
+    RETRY_AFTER,
+    STORE_FULL,
+    StrictJSONRoute,
+    config_error,
+    error_response,
+    series_names,
+)
 from server.api.guard import published
 from server.api.schemas import (
     ColumnarSeries,
@@ -33,13 +38,23 @@ from server.api.schemas import (
     RunPublic,
     RunStatus,
     RunSummary,
+    SeriesNames,
     Trajectory,
+    validate_strict,
 )
 from server.export import write_run_folder
 from server.runs import QueueFull, check_limits
 from server.settings import Settings
 from server.store import FINAL_STATUSES, READ_BUFFER_BYTES, BlobFile
-from sim.config import Config, ConfigError, apply_overrides, load_config, validate_config
+from sim.config import Config, ConfigError, apply_overrides, read_preset
+
+NO_RUN = {404: error_response("No run with this id")}
+NO_RESULTS = {
+    404: error_response(
+        "No run with this id, or the run (failed, cancelled or interrupted) kept no results"
+    ),
+    409: error_response("The run is queued or running: its results come at its end"),
+}
 
 router = APIRouter(prefix="/api/runs", tags=["runs"], route_class=StrictJSONRoute)
 
@@ -53,15 +68,20 @@ EXPORT_FILES = {
 
 
 def resolve_config(body: RunCreate, settings: Settings) -> Config:
-    """The config a request describes, within the server's limits (422 naming the field)."""
+    """The config a request describes, within the server's limits (422 naming the field).
+
+    Every value is read strictly (:func:`~server.api.schemas.validate_strict`): a value of the
+    wrong JSON type is refused, never coerced.
+    """
     try:
         if body.config is not None:
             config = body.config
             if body.overrides:
                 data = apply_overrides(config.model_dump(mode="python"), body.overrides)
-                config = validate_config(data)
+                config = validate_strict(data)
         else:
-            config = load_config(body.preset, body.overrides)
+            base = read_preset(body.preset) if body.preset is not None else {}
+            config = validate_strict(apply_overrides(base, body.overrides))
         check_limits(config, settings)
     except ConfigError as err:
         raise config_error(err, overrides=body.overrides) from None
@@ -81,7 +101,25 @@ SUBMIT_LIMITER = anyio.CapacityLimiter(2)
 leaves the thread pool (and the GIL) to the reads."""
 
 
-@router.post("", status_code=202, response_model=RunAccepted)
+@router.post(
+    "",
+    status_code=202,
+    response_model=RunAccepted,
+    responses={
+        202: {
+            "description": "Queued: follow it at `url` (also the Location header)",
+            "headers": {"Location": {"description": "The run's URL", "schema": {"type": "string"}}},
+        },
+        422: {
+            "description": "Refused input: malformed JSON, an unknown preset or key, a value "
+            "of the wrong type or out of range, fields that do not fit together (a sample "
+            "period that is not a whole number of steps...) or a run past this server's "
+            "limits (agents, duration, steps, samples)"
+        },
+        429: error_response("The run queue is full", headers=RETRY_AFTER),
+        507: STORE_FULL,
+    },
+)
 async def create_run(
     body: RunCreate,
     request: Request,
@@ -140,7 +178,7 @@ def _require_results(run: dict[str, Any]) -> None:
         raise HTTPException(409, f"run {run['id']} is {run['status']}; results come at its end")
 
 
-@router.get("/{run_id}", response_model=RunPublic)
+@router.get("/{run_id}", response_model=RunPublic, responses=NO_RUN)
 @published
 def get_run(
     run_id: str, request: Request, store: StoreDep, manager: ManagerDep, settings: SettingsDep
@@ -156,26 +194,30 @@ def get_run(
     return run
 
 
-@router.get("/{run_id}/metrics", response_model=ColumnarSeries)
+@router.get(
+    "/{run_id}/metrics",
+    response_model=ColumnarSeries,
+    responses={
+        **NO_RESULTS,
+        422: {"description": "A bad query: an unknown series, t_max below t_min..."},
+    },
+)
 @published
 def get_metrics(
     run_id: str,
     store: StoreDep,
     series: Annotated[
-        list[str] | None,
+        SeriesNames | None,
         Query(description="Series to return (repeat or comma-separate; default: all)"),
     ] = None,
     t_min: TimeBound = None,
-    t_max: TimeBound = None,
+    t_max: Annotated[
+        float | None, Query(allow_inf_nan=False, description="[s], not below t_min")
+    ] = None,
     max_points: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
 ) -> Response:
     """Metric time series, columnar: ``{"time": [...], "order": [...], ...}``; NaN is null."""
-    names = split_names(series)
-    unknown = unknown_series(names)
-    if unknown:
-        raise RequestValidationError(
-            [{"loc": ("query", "series"), "msg": f"unknown series {unknown}", "type": "enum"}]
-        )
+    names = series_names(series)
     if t_min is not None and t_max is not None and t_min > t_max:
         raise RequestValidationError(
             [{"loc": ("query", "t_max"), "msg": "t_max must not be below t_min", "type": "value"}]
@@ -193,10 +235,11 @@ def get_metrics(
     "/{run_id}/trajectory",
     response_model=Trajectory,
     responses={
-        413: {
-            "description": "Past SWARMLAB_MAX_RESPONSE_BYTES; the detail names the "
-            "largest max_frames that fits"
-        }
+        **NO_RESULTS,
+        413: error_response(
+            "The answer would pass SWARMLAB_MAX_RESPONSE_BYTES; the detail names the largest "
+            "max_frames that fits and the NPZ export"
+        ),
     },
 )
 def get_trajectory(
@@ -247,7 +290,14 @@ def _check_response_size(run_id: str, frames: int, agents: int, limit: int) -> N
     )
 
 
-@router.get("/{run_id}/analysis")
+@router.get(
+    "/{run_id}/analysis",
+    response_model=dict[str, Any],
+    responses={
+        200: {"description": "Series, reference lines, top-view trajectories and cylinders"},
+        **NO_RESULTS,
+    },
+)
 def get_analysis(
     run_id: str, store: StoreDep, max_points: Annotated[int, Query(ge=2, le=100_000)] = 2000
 ) -> Response:
@@ -259,7 +309,15 @@ def get_analysis(
     return json_response(analysis_data(_record(store, run_id), max_points=max_points))
 
 
-@router.post("/{run_id}/open-in-viewer")
+@router.post(
+    "/{run_id}/open-in-viewer",
+    responses={
+        404: NO_RESULTS[404],
+        409: error_response(
+            "This server runs no 3D viewer, the run is queued or running, or it kept no trajectory"
+        ),
+    },
+)
 def open_in_viewer(
     run_id: str, request: Request, store: StoreDep, settings: SettingsDep
 ) -> dict[str, str]:
@@ -289,7 +347,24 @@ def _record(store: StoreDep, run_id: str, *, with_trajectory: bool = True) -> An
 @router.get(
     "/{run_id}/export",
     response_class=Response,
-    responses={200: {"content": {"text/csv": {}, "application/octet-stream": {}}}},
+    responses={
+        200: {
+            "description": "The file, as an attachment: metrics.csv (format=csv), "
+            "trajectory.npz (format=npz) or config.json (format=json)",
+            "content": {
+                "text/csv": {"schema": {"type": "string"}},
+                "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
+                "application/json": {"schema": {"type": "object"}},
+            },
+            "headers": {
+                "Content-Disposition": {
+                    "description": 'attachment; filename="<id>-<file>"',
+                    "schema": {"type": "string"},
+                }
+            },
+        },
+        **NO_RESULTS,
+    },
 )
 def export_run(
     run_id: str, store: StoreDep, format: Literal["csv", "npz", "json"] = "csv"
@@ -331,7 +406,15 @@ def _chunks(file: BlobFile) -> Iterator[bytes]:
 @router.delete(
     "/{run_id}",
     status_code=204,
-    responses={200: {"model": RunAccepted}, 202: {"model": RunAccepted}},
+    responses={
+        200: {"model": RunAccepted, "description": "The queued run is cancelled (and kept)"},
+        202: {
+            "model": RunAccepted,
+            "description": "The running run is being cancelled (status cancelling)",
+        },
+        204: {"description": "The finished run is deleted"},
+        **NO_RUN,
+    },
 )
 def delete_run(run_id: str, request: Request, store: StoreDep, manager: ManagerDep) -> Response:
     """Cancel a queued (200) or running (202) run; delete a finished one (204)."""
