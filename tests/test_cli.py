@@ -2,7 +2,7 @@
 
 import csv
 import json
-import time
+import types
 
 import numpy as np
 import pytest
@@ -126,17 +126,20 @@ def test_bench_rejects_bad_options(capsys):
 def test_bench_repeat_keeps_the_fastest_run(monkeypatch):
     from server import bench
 
-    delays = iter([0.06, 0.0, 0.03])  # the timed runs: the second is the fastest
+    readings = iter([0.0, 0.06, 1.0, 1.01, 2.0, 2.03])  # three timed runs: 60, 10, 30 ms
+    monkeypatch.setattr(bench, "time", types.SimpleNamespace(perf_counter=lambda: next(readings)))
+    made = []
 
-    class Delayed(bench.Simulation):
-        def run(self, **kwargs):
-            time.sleep(next(delays))
-            return super().run(**kwargs)
+    class Kept(bench.Simulation):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            if kwargs.get("time_parts"):  # the timed runs (the warm-up times no part)
+                made.append(self)
 
-    monkeypatch.setattr(bench, "Simulation", Delayed)
+    monkeypatch.setattr(bench, "Simulation", Kept)
     row = bench.bench_row("vasarhelyi", "point_mass", 8, 0.2, repeat=3, parts=True)
-    assert row["wall_seconds"] < 0.03
-    assert sum(row["parts"].values()) <= row["wall_seconds"]  # the parts of that same run
+    assert row["wall_seconds"] == pytest.approx(0.01)
+    assert row["parts"] == made[1].step_part_seconds()  # the parts of that same run
 
 
 def test_run_folder_reads_back(tmp_path):
