@@ -18,6 +18,12 @@ possible), measured from a reference point (wall time, simulated time) that play
 change, a reset and a step request move to now. ``step(n)`` runs its steps in batches like
 playing does, as fast as possible. A diverging simulation pauses with the reason in
 ``status()["error"]``; reaching ``sim.end_time`` pauses with ``finished`` set.
+
+Two swarms side by side (``compare.algorithm``, see ``sim.compare``): the session then holds
+a second simulation of the same configuration with the other algorithm, built, reset, changed
+and stepped together with the first (one step of each per step), published as
+``LiveState.second`` and ``second_record``. Everything else (status, pacing, the REST API's
+``/api/live`` fields) is the first swarm's.
 """
 
 from __future__ import annotations
@@ -75,6 +81,8 @@ class LiveState:
         error: why the simulation paused (divergence), or None.
         finished: ``sim.end_time`` reached.
         generation: incremented by every reset and restart.
+        second, second_record: the second swarm's snapshot and samples when comparing two
+            algorithms (``compare.algorithm``), else None.
     """
 
     snapshot: Snapshot
@@ -85,6 +93,8 @@ class LiveState:
     error: str | None
     finished: bool
     generation: int
+    second: Snapshot | None = None
+    second_record: RunRecord | None = None
 
     def status(self) -> dict[str, Any]:
         """Playing, time, step, end time, speed, real-time factor, error, finished,
@@ -101,6 +111,7 @@ class LiveState:
             "finished": self.finished,
             "generation": self.generation,
             "nb_agents": snap.config.swarm.nb_agents,
+            "compare": snap.config.compare.algorithm,
         }
 
 
@@ -169,8 +180,10 @@ class LiveSession:
         self._listeners: list[Callable[[str], None]] = []
         self._clock = clock
         self._sim = Simulation(config)
+        self._second = second_simulation(config)
         self._config = config
         self._config_data = config.model_dump(mode="json")
+        self._second_data = _json_of(self._second)
         self._playing = playing
         self._speed = self._check_speed(speed)
         self._steps_left = 0
@@ -238,8 +251,10 @@ class LiveSession:
         The new simulation is built first, in the caller's thread: ConfigError (for instance
         agents that cannot be placed) leaves the running one untouched.
         """
-        built = Simulation(self.config if config is None else config)
-        self._call(lambda: self._do_swap(built))
+        config = self.config if config is None else config
+        built = Simulation(config)
+        second = second_simulation(config)
+        self._call(lambda: self._do_swap(built, second))
 
     def restart_with(self, changes: Mapping[str, Any]) -> Config:
         """Restart with ``changes`` to any field (N, dynamics, map, seed...); ConfigError if
@@ -357,11 +372,15 @@ class LiveSession:
         self._pace_from_now()
 
     def _do_set_params(self, changes: Mapping[str, Any]) -> Config:
-        self._set_config(self._sim.set_params(changes))
+        config = self._sim.set_params(changes)
+        if self._second is not None:  # the same changes: the first accepted them
+            self._second.set_params(changes)
+        self._set_config(config)
         return self._config
 
-    def _do_swap(self, built: Simulation) -> None:
+    def _do_swap(self, built: Simulation, second: Simulation | None) -> None:
         self._sim = built
+        self._second = second
         self._set_config(built.config)
         self._steps_left = 0
         self._error = None
@@ -373,6 +392,7 @@ class LiveSession:
     def _set_config(self, config: Config) -> None:
         self._config = config
         self._config_data = config.model_dump(mode="json")
+        self._second_data = _json_of(self._second)
 
     # ------------------------------------------------------------------ the thread
 
@@ -459,11 +479,21 @@ class LiveSession:
             return False
         try:
             self._sim.step()
+            if self._second is not None:
+                self._step_second(self._second)
         except (SimulationDiverged, ConfigError) as err:
             self._error = str(err)
             self._halt(f"paused: {err}")
             return False
         return True
+
+    @staticmethod
+    def _step_second(second: Simulation) -> None:
+        """One step of the second swarm; its errors say which swarm failed."""
+        try:
+            second.step()
+        except SimulationDiverged as err:
+            raise SimulationDiverged(f"the {second.config.swarm.algorithm} swarm: {err}") from err
 
     def _halt(self, message: str) -> None:
         self._playing = False
@@ -473,17 +503,21 @@ class LiveSession:
     def _publish(self) -> None:
         """Make the current state what readers see."""
         finished = self._finished
+        status = "done" if finished else "cancelled"
+        second = self._second
         self._state = LiveState(
             snapshot=dataclasses.replace(self._sim.snapshot(), config=self._config),
-            record=samples_so_far(
-                self._sim, self._config_data, status="done" if finished else "cancelled"
-            ),
+            record=samples_so_far(self._sim, self._config_data, status=status),
             playing=self._playing,
             speed=self._speed,
             rtf=self._rtf,
             error=self._error,
             finished=finished,
             generation=self._generation,
+            second=None if second is None else second.snapshot(),
+            second_record=None
+            if second is None
+            else samples_so_far(second, self._second_data or {}, status=status),
         )
 
     def _emit(self, message: str) -> None:
@@ -499,6 +533,17 @@ class LiveSession:
         if not (speed == math.inf or (math.isfinite(speed) and 0 < speed <= MAX_SPEED)):
             raise ValueError(f"speed: must be in (0, {MAX_SPEED:g}] or inf, got {speed}")
         return float(speed)
+
+
+def second_simulation(config: Config) -> Simulation | None:
+    """The simulation of the swarm compared with ``config``'s (``compare.algorithm``), or
+    None when there is none to compare."""
+    second = config.second_swarm()
+    return None if second is None else Simulation(second)
+
+
+def _json_of(simulation: Simulation | None) -> dict[str, Any] | None:
+    return None if simulation is None else simulation.config.model_dump(mode="json")
 
 
 def samples_so_far(simulation: Simulation, config: dict[str, Any], *, status: str) -> RunRecord:

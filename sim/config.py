@@ -29,6 +29,7 @@ from sim._params import FrozenModel, is_live, param
 from sim.algorithms import get_algorithm, known_algorithms
 from sim.algorithms.olfati_saber import OlfatiSaberParams
 from sim.algorithms.vasarhelyi import VasarhelyiParams
+from sim.compare import CompareParams, second_swarm_data
 from sim.course import CourseParams
 from sim.dynamics import known_dynamics
 from sim.realism import RealismParams
@@ -408,6 +409,7 @@ class Config(FrozenModel):
     quirks: QuirkParams = QuirkParams()
     course: CourseParams = CourseParams()
     realism: RealismParams = RealismParams()
+    compare: CompareParams = CompareParams()
     plugins: dict[str, dict[str, Any]] = Field(
         default_factory=dict,
         description="Parameters of algorithms registered outside this package, by name",
@@ -431,6 +433,22 @@ class Config(FrozenModel):
                 f"swarm.mode: {self.swarm.algorithm} does not support mode "
                 f"{self.swarm.mode!r}; supported: {', '.join(spec.modes)}"
             )
+        other = self.compare.algorithm
+        if other is not None:
+            if other not in known_algorithms():
+                raise ValueError(
+                    f"compare.algorithm: unknown algorithm {other!r}; "
+                    f"known: {', '.join(known_algorithms())}"
+                )
+            if other == self.swarm.algorithm:
+                raise ValueError(
+                    f"compare.algorithm: the first swarm already flies {other!r}; "
+                    "name another algorithm"
+                )
+            if self.swarm.mode not in get_algorithm(other).modes:
+                raise ValueError(
+                    f"compare.algorithm: {other} does not support mode {self.swarm.mode!r}"
+                )
         if self.course.enabled and self.swarm.mode != "migration":
             raise ValueError(
                 "course.enabled: the course steers u_ref; needs swarm.mode 'migration'"
@@ -448,6 +466,14 @@ class Config(FrozenModel):
                 except ValidationError as err:
                     raise ValueError(f"plugins.{name}: {format_validation_error(err)}") from err
         return self
+
+    def second_swarm(self) -> Config | None:
+        """The configuration of the swarm compared with this one (``sim.compare``): the same
+        with ``compare.algorithm`` flying; None when no comparison is set."""
+        if self.compare.algorithm is None:
+            return None
+        data = second_swarm_data(self.model_dump(mode="json"), self.compare.algorithm)
+        return validate_config(data)
 
     def algorithm_params(self, name: str | None = None) -> BaseModel | None:
         """The parameter model of algorithm ``name`` (default: the selected one)."""

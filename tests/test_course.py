@@ -12,7 +12,7 @@ from sim.config import Config, MapParams, preset_names, read_preset
 from sim.course import CourseParams, Loop, carrot, course_direction, course_loop
 from sim.parallel import set_threads
 
-COURSE_PRESETS = {"classroom", "lesson_repulsion", "lesson_obstacles"}
+COURSE_PRESETS = {"classroom", "lesson_repulsion", "lesson_obstacles", "lesson_side_by_side"}
 MAP = MapParams(width=600.0)
 
 

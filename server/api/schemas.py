@@ -337,6 +337,12 @@ class LiveStatus(BaseModel):
     nb_agents: int
     metrics: dict[str, Finite]
     config: dict[str, Any]
+    compare: str | None = Field(
+        None, description="The second swarm's algorithm when two fly side by side, else null"
+    )
+    second_metrics: dict[str, Finite] | None = Field(
+        None, description="The second swarm's latest metric sample (null with one swarm)"
+    )
 
 
 Vector = Annotated[list[Finite], Field(min_length=3, max_length=3)]

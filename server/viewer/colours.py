@@ -46,3 +46,28 @@ def drone_colours(
     if colliding is not None:
         colours[colliding] = COLLISION_RED
     return colours
+
+
+ALGORITHM_COLOURS: dict[str, tuple[tuple[int, int, int], str]] = {
+    "vasarhelyi": ((31, 119, 180), "blue"),
+    "olfati_saber": ((255, 127, 14), "orange"),
+}
+"""Each algorithm's colour and its name when two swarms fly side by side (scene and plots)."""
+OTHER_ALGORITHMS = (((44, 160, 44), "green"), ((148, 103, 189), "purple"))
+"""The first and second swarm's colours for an algorithm without a colour of its own."""
+
+
+def algorithm_colour(name: str, group: int = 0) -> tuple[tuple[int, int, int], str]:
+    """The colour (RGB 0-255) and its name of swarm ``group`` (0 or 1) flying ``name``."""
+    return ALGORITHM_COLOURS.get(name, OTHER_ALGORITHMS[group % len(OTHER_ALGORITHMS)])
+
+
+def algorithm_hex(name: str, group: int = 0) -> str:
+    """The colour of :func:`algorithm_colour` as ``#rrggbb`` (for the plots)."""
+    return "#{:02x}{:02x}{:02x}".format(*algorithm_colour(name, group)[0])
+
+
+def group_colours(groups: npt.NDArray[np.int64], names: tuple[str, ...]) -> Rgb:
+    """(N, 3) colours of drones by the algorithm of their swarm (``groups`` index ``names``)."""
+    table = np.array([algorithm_colour(name, k)[0] for k, name in enumerate(names)])
+    return table.astype(np.uint8)[groups]

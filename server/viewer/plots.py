@@ -19,6 +19,8 @@ import numpy.typing as npt
 import viser
 import viser.uplot as up
 
+from server.viewer.colours import algorithm_hex
+from server.viewer.controls import option_word
 from sim.config import Config
 
 FloatArray = npt.NDArray[np.float64]
@@ -35,6 +37,24 @@ REFERENCE_SPEED = "reference speed"
 SPEED_LIMIT = "speed limit"
 ACCEL_LIMIT = "acceleration limit"
 COMMANDED = " (commanded)"
+
+SECOND_PREFIX = "second."
+"""Prefix of the second swarm's series when two swarms fly side by side (``sim.compare``)."""
+
+SIDE_BY_SIDE: tuple[tuple[str, str], ...] = (
+    ("Order", "order"),
+    ("Safety between drones", "safety_agents"),
+    ("Union", "union"),
+    ("Mean speed [m/s]", "speed_mean"),
+    ("Largest acceleration [m/s²]", "accel_max"),
+    ("Closest neighbour [m]", "dist_nbr_min"),
+)
+"""The side-by-side charts: (title, series), one line per swarm in its algorithm's colour."""
+
+
+def second_swarm_series(metrics: Mapping[str, float]) -> dict[str, float]:
+    """The second swarm's metrics under their side-by-side names (``second.order``...)."""
+    return {SECOND_PREFIX + name: value for name, value in metrics.items()}
 
 
 def _series(labels: tuple[str, ...], dashed: tuple[str, ...] = ()) -> tuple[up.Series, ...]:
@@ -84,6 +104,7 @@ class Plots:
         empty = np.zeros(0)
         x_scale = {"x": up.Scale(time=False, auto=True)}
         legend = up.Legend(show=True)
+        self.side_by_side = SideBySidePlots(gui)
 
         def chart(title: str, labels: tuple[str, ...], dashed: tuple[str, ...] = ()) -> Any:
             return gui.add_uplot(
@@ -117,6 +138,7 @@ class Plots:
         """Show ``series`` (by metric name, each like ``t``) with ``config``'s reference lines."""
         swarm = config.swarm
         nan = np.full(len(t), np.nan)
+        self.side_by_side.update(t, series, config)
 
         def get(name: str) -> FloatArray:
             return series.get(name, nan)
@@ -155,6 +177,59 @@ class Plots:
             get("accel_max"),
             const(swarm.max_a),
         )
+
+
+class SideBySidePlots:
+    """Charts of two swarms side by side (``sim.compare``), one line per algorithm; hidden
+    while one swarm flies. Made again when the pair of algorithms changes (their names are
+    the legends)."""
+
+    def __init__(self, gui: viser.GuiApi) -> None:
+        self._gui = gui
+        self.folder = gui.add_folder("Side by side", visible=False)
+        self.charts: dict[str, Any] = {}
+        self.algorithms: tuple[str, str] | None = None
+
+    def update(self, t: FloatArray, series: Mapping[str, FloatArray], config: Config) -> None:
+        """Show the charts of ``series`` (the second swarm's under ``second.``) when
+        ``config`` compares two algorithms; else hide them."""
+        second = config.compare.algorithm
+        if second is None or not any(name.startswith(SECOND_PREFIX) for name in series):
+            self.folder.visible = False
+            return
+        pair = (config.swarm.algorithm, second)
+        if pair != self.algorithms:
+            self._build(pair)
+        nan = np.full(len(t), np.nan)
+        for title, name in SIDE_BY_SIDE:
+            self.charts[title].data = (
+                t,
+                series.get(name, nan),
+                series.get(SECOND_PREFIX + name, nan),
+            )
+        self.folder.visible = True
+
+    def _build(self, pair: tuple[str, str]) -> None:
+        for handle in self.charts.values():
+            handle.remove()
+        empty = np.zeros(0)
+        lines = tuple(
+            up.Series(label=option_word(name), stroke=algorithm_hex(name, k), width=2)
+            for k, name in enumerate(pair)
+        )
+        with self.folder:
+            self.charts = {
+                title: self._gui.add_uplot(
+                    data=(empty, empty, empty),
+                    series=(up.Series(label="t [s]"), *lines),
+                    title=title,
+                    aspect=1.6,
+                    scales={"x": up.Scale(time=False, auto=True)},
+                    legend=up.Legend(show=True),
+                )
+                for title, _ in SIDE_BY_SIDE
+            }
+        self.algorithms = pair
 
 
 class DroneInspector:

@@ -88,12 +88,14 @@ class SandboxLimits:
 
 def fork_config(config: Config, limits: SandboxLimits) -> Config:
     """A sandbox's configuration: ``config`` (the demo's, live changes included) with at most
-    ``limits.max_agents`` drones and ``limits.end_time`` seconds, recording no trajectory."""
+    ``limits.max_agents`` drones and ``limits.end_time`` seconds, recording no trajectory, and
+    one swarm (a demo of two swarms side by side forks its first)."""
     data = config.model_dump(mode="python")
     changes = {
         "swarm.nb_agents": min(config.swarm.nb_agents, limits.max_agents),
         "sim.end_time": min(config.sim.end_time, limits.end_time),
         "sim.record_trajectory": False,
+        "compare.algorithm": None,
     }
     return validate_config(apply_overrides(data, changes))
 

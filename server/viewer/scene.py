@@ -23,7 +23,14 @@ import numpy.typing as npt
 import viser
 
 import server.viewer.meshes as meshes
-from server.viewer.colours import ColourMode, agent_colours, drone_colours
+from server.viewer.colours import (
+    ColourMode,
+    agent_colours,
+    algorithm_colour,
+    drone_colours,
+    group_colours,
+)
+from server.viewer.controls import option_word
 from server.viewer.frames import heading_quaternions, ned_quaternion_to_viewer, ned_to_viewer
 from server.viewer.rates import PRESENTER, StreamRates
 from server.viewer.source import Frame
@@ -551,6 +558,7 @@ class SwarmScene:
         self._selected: viser.IcosphereHandle | None = None
         self._ghosts: viser.PointCloudHandle | None = None
         self._label: viser.LabelHandle | None = None
+        self._swarm_labels: list[viser.LabelHandle] = []
         self._palette = np.zeros((0, 3), dtype=np.uint8)
         self._last_trail_send = 0.0
         self._rigid = False
@@ -580,7 +588,10 @@ class SwarmScene:
         scene.configure_default_lights(enabled=True, cast_shadow=False)
         if self._root:
             scene.add_frame(self._root, show_axes=False)
-        self._palette = agent_colours(frame.colour_indices)
+        if frame.groups is None:
+            self._palette = agent_colours(frame.colour_indices)
+        else:
+            self._palette = group_colours(frame.groups, frame.group_names)
         self.n_agents = len(frame.pos)
         self._trails.clear()
         self._add_ground(frame, world)
@@ -613,6 +624,15 @@ class SwarmScene:
             subdivisions=1,
         )
         self._label = scene.add_label(self._root + "/selected/label", "", font_screen_scale=0.8)
+        self._swarm_labels = [
+            scene.add_label(
+                f"{self._root}/swarm_labels/{k}",
+                f"{option_word(name)} ({algorithm_colour(name, k)[1]})",
+                font_screen_scale=1.2,
+                anchor="bottom-center",
+            )
+            for k, name in enumerate(frame.group_names)
+        ]
         self._ghosts = scene.add_point_cloud(
             self._root + "/ghosts",
             points=np.zeros((1, 3), dtype=np.float32),
@@ -732,6 +752,7 @@ class SwarmScene:
         self._update_links(pos, frame.neighbours, options.links)
         self._update_arrow(frame, pos, options)
         self._update_selected(pos, speed, frame, options)
+        self._update_swarm_labels(pos, frame, options)
 
     def _update_trails(
         self, time: float, pos: FloatArray, options: SceneOptions, wall_time: float
@@ -825,12 +846,23 @@ class SwarmScene:
         self._label.text = f"drone {i}: {speed[i]:.1f} m/s, {altitude:.1f} m"
         self._update_ghosts(i, frame)
 
+    def _update_swarm_labels(self, pos: FloatArray, frame: Frame, options: SceneOptions) -> None:
+        """Each swarm's algorithm, written above its centroid (two swarms side by side)."""
+        if frame.groups is None:
+            return
+        lift = np.array([0.0, 0.0, 4.0 * options.marker_size + 3.0])
+        for k, label in enumerate(self._swarm_labels):
+            members = pos[frame.groups == k]
+            if len(members):
+                top = members.max(axis=0)
+                label.position = tuple(np.append(members.mean(axis=0)[:2], top[2]) + lift)
+
     def _update_ghosts(self, i: int, frame: Frame) -> None:
         """Drone ``i``'s view with realism on: where it believes it is and where it believes
         its neighbours are (sensed and received positions), as ghost points; hidden when the
         drone perceives the true state."""
         assert self._ghosts is not None
-        if frame.perceived is None:
+        if frame.perceived is None or i >= frame.first_swarm_size:
             self._ghosts.visible = False
             return
         own, seen = frame.perceived.of(i)

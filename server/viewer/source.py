@@ -54,6 +54,8 @@ class Frame:
         colour_indices: (N,) SwarmLab colour index of each agent.
         scene_key: changes whenever the scene must be rebuilt (new run, new replay).
         perceived: what each drone knew at its last update with realism on (live), else None.
+        groups: (N,) index into ``group_names`` of each drone's swarm when two swarms fly side
+            by side (``sim.compare``), else None; group_names: their algorithms.
     """
 
     pos: FloatArray
@@ -67,11 +69,24 @@ class Frame:
     colour_indices: npt.NDArray[np.int64]
     scene_key: tuple[str, int]
     perceived: Perception | None = None
+    groups: npt.NDArray[np.int64] | None = None
+    group_names: tuple[str, ...] = ()
+
+    @property
+    def first_swarm_size(self) -> int:
+        """Drones of the first swarm (all of them without a comparison)."""
+        return len(self.pos) if self.groups is None else int(np.count_nonzero(self.groups == 0))
 
 
-def live_frame(snapshot: Snapshot, generation: int) -> Frame:
+def live_frame(snapshot: Snapshot, generation: int, second: Snapshot | None = None) -> Frame:
     """The frame of a live snapshot; rigid bodies' ``extra["attitude"]`` (roll, pitch, yaw)
-    becomes the attitude quaternion."""
+    becomes the attitude quaternion. With ``second`` (two swarms side by side) the frame holds
+    both swarms, the first's drones first, grouped by algorithm."""
+    frame = _one_swarm_frame(snapshot, generation)
+    return frame if second is None else _side_by_side(frame, _one_swarm_frame(second, generation))
+
+
+def _one_swarm_frame(snapshot: Snapshot, generation: int) -> Frame:
     euler = snapshot.extra.get("attitude")
     return Frame(
         pos=snapshot.pos,
@@ -86,6 +101,38 @@ def live_frame(snapshot: Snapshot, generation: int) -> Frame:
         scene_key=("live", generation),
         perceived=snapshot.perceived,
     )
+
+
+def _side_by_side(first: Frame, second: Frame) -> Frame:
+    """One frame of two swarms of one world: drones concatenated (the second's neighbour
+    indices shifted past the first's drones), attitudes kept only when both have them."""
+    n = len(first.pos)
+    width = max(first.neighbours.shape[1], second.neighbours.shape[1])
+    shifted = np.where(second.neighbours >= 0, second.neighbours + n, -1)
+    attitude = None
+    if first.attitude is not None and second.attitude is not None:
+        attitude = np.vstack([first.attitude, second.attitude])
+    return Frame(
+        pos=np.vstack([first.pos, second.pos]),
+        vel=np.vstack([first.vel, second.vel]),
+        time=first.time,
+        neighbours=np.vstack([_pad(first.neighbours, width), _pad(shifted, width)]),
+        colliding=np.concatenate([first.colliding, second.colliding]),
+        attitude=attitude,
+        config=first.config,
+        world=first.world,
+        colour_indices=np.concatenate([first.colour_indices, second.colour_indices]),
+        scene_key=first.scene_key,
+        perceived=first.perceived,
+        groups=np.repeat(np.arange(2, dtype=np.int64), [n, len(second.pos)]),
+        group_names=(first.config.swarm.algorithm, second.config.swarm.algorithm),
+    )
+
+
+def _pad(neighbours: npt.NDArray[np.int64], width: int) -> npt.NDArray[np.int64]:
+    """(N, k) neighbour indices padded with -1 to (N, width)."""
+    extra = width - neighbours.shape[1]
+    return np.pad(neighbours, ((0, 0), (0, extra)), constant_values=-1) if extra else neighbours
 
 
 class Timeline:

@@ -46,7 +46,7 @@ from server.viewer.gate import ViewerGate, admit_gate_only
 from server.viewer.gui import Gui, build_gui
 from server.viewer.mission import MissionReplay, MissionRunner
 from server.viewer.mission_scene import MissionScene
-from server.viewer.plots import MetricHistory
+from server.viewer.plots import MetricHistory, second_swarm_series
 from server.viewer.rates import AUDIENCE, PRESENTER, Pace, StreamRates
 from server.viewer.recording import export_mission, export_replay
 from server.viewer.sandbox import Sandbox, SandboxLimits, SandboxManager, SandboxRefused
@@ -116,9 +116,12 @@ def status_text(
     state = "playing" if status["playing"] else "paused"
     if status["finished"]:
         state = "finished"
+    drones = f"{status['nb_agents']} drones"
+    if status.get("compare"):
+        drones = f"two swarms of {drones}"
     lines = [
         f"**Time {status['time']:.1f} s** of {status['end_time']:g} s · step {status['step']}"
-        f" · {status['nb_agents']} drones · {state}"
+        f" · {drones} · {state}"
     ]
     if status["finished"]:
         lines.append("The run reached its end time: press **Reset** to fly it again.")
@@ -520,9 +523,12 @@ class Viewer:
     def _live_frame(self) -> Frame:
         state = self.session.state()  # snapshot and generation published together
         snapshot = state.snapshot
-        frame = live_frame(snapshot, state.generation)
+        frame = live_frame(snapshot, state.generation, state.second)
         if frame.scene_key == self._scene_key:
-            self._history_add(frame, snapshot.metrics)
+            metrics = snapshot.metrics
+            if state.second is not None:
+                metrics = {**metrics, **second_swarm_series(state.second.metrics)}
+            self._history_add(frame, metrics)
         return frame
 
     def _history_add(self, frame: Frame, metrics: dict[str, float]) -> None:

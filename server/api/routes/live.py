@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any, Literal, TypeVar
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
@@ -72,6 +72,7 @@ def live_status(live: LiveDep) -> dict[str, Any]:
         **state.status(),
         "metrics": state.snapshot.metrics,
         "config": state.snapshot.config.model_dump(mode="json"),
+        "second_metrics": None if state.second is None else state.second.metrics,
     }
 
 
@@ -97,11 +98,20 @@ def live_metrics(
         Query(description="Series to return (repeat or comma-separate; default: all)"),
     ] = None,
     max_points: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
+    swarm: Annotated[
+        Literal["first", "second"],
+        Query(description="Which swarm's series when two fly side by side (compare)"),
+    ] = "first",
 ) -> Response:
     """The series recorded since the last reset, columnar as ``/api/runs/{id}/metrics`` (as
     last published; never waits for the simulation)."""
     names = series_names(series)
-    record = live.record()
+    state = live.state()
+    record = state.record
+    if swarm == "second":
+        if state.second_record is None:
+            raise HTTPException(404, "swarm: one swarm flies (no compare.algorithm is set)")
+        record = state.second_record
     data = {"time": record.time, **record.series}
     return json_response(columns(data, names, time_window(record.time, max_points=max_points)))
 
