@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numba
 import numpy as np
@@ -44,10 +44,17 @@ import numpy.typing as npt
 
 from sim._params import FrozenModel, param
 
-if TYPE_CHECKING:  # sim.config imports this module
-    from sim.config import MapParams
-
 FloatArray = npt.NDArray[np.float64]
+
+
+class MapSquare(Protocol):
+    """The map's square, all a course reads of the ``map`` section (``sim.config.MapParams``
+    is one)."""
+
+    @property
+    def bl_corner(self) -> tuple[float, float]: ...
+    @property
+    def width(self) -> float: ...
 
 
 class CourseParams(FrozenModel):
@@ -93,7 +100,7 @@ class CourseParams(FrozenModel):
         gt=0,
     )
 
-    def problem(self, map_params: MapParams) -> str | None:
+    def problem(self, map_params: MapSquare) -> str | None:
         """Why this course cannot be flown on ``map_params`` (None when it can)."""
         if not self.enabled:
             return None
@@ -114,7 +121,7 @@ class CourseParams(FrozenModel):
         return None
 
 
-def course_corners(course: CourseParams, map_params: MapParams) -> FloatArray:
+def course_corners(course: CourseParams, map_params: MapSquare) -> FloatArray:
     """(M, 2) corners (north, east) [m] of the loop, in flying order (before rounding)."""
     if course.waypoints:
         return np.asarray(course.waypoints, dtype=np.float64)
@@ -222,7 +229,7 @@ def _rotate(vectors: FloatArray, angle: npt.ArrayLike) -> FloatArray:
     return np.stack([cos * x - sin * y, sin * x + cos * y], axis=-1)
 
 
-def course_loop(course: CourseParams, map_params: MapParams) -> Loop:
+def course_loop(course: CourseParams, map_params: MapSquare) -> Loop:
     """The rounded loop of ``course`` on ``map_params``."""
     return Loop.rounded(course_corners(course, map_params), course.corner_radius)
 
@@ -235,7 +242,7 @@ def carrot(loop: Loop, centre: npt.ArrayLike, lookahead: float) -> FloatArray:
 
 
 def course_direction(
-    course: CourseParams, map_params: MapParams, pos: FloatArray, loop: Loop | None = None
+    course: CourseParams, map_params: MapSquare, pos: FloatArray, loop: Loop | None = None
 ) -> tuple[float, float, float]:
     """The migration direction u_ref (unit, NED, horizontal) for agents at ``pos`` (N, 3) NED
     [m]: from their centroid toward the :func:`carrot`. ``loop``: the course's loop if already

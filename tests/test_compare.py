@@ -111,7 +111,7 @@ def test_the_viewer_draws_two_swarms_in_their_colours_and_plots_both(tmp_path):
         colours = viewer.scene.drones.batched_colors
         assert {tuple(c) for c in colours[:6]} == {ALGORITHM_COLOURS["vasarhelyi"][0]}
         assert {tuple(c) for c in colours[6:]} == {ALGORITHM_COLOURS["olfati_saber"][0]}
-        t, first, second = side.charts[SIDE_BY_SIDE[0][0]].data
+        _, first, second = side.charts[SIDE_BY_SIDE[0][0]].data
         assert np.isfinite(first).all() and np.isfinite(second).all()
         assert not np.array_equal(first, second)  # two swarms, two curves
         assert side.algorithms == ("vasarhelyi", "olfati_saber")

@@ -189,3 +189,34 @@ def test_the_follow_camera_keeps_every_drone_in_view(page_and_viewer):
     later = viewer.session.status()["time"] + 10.0
     assert wait_for(lambda: viewer.session.status()["time"] > later, 60)  # the swarm moved on
     assert wait_for(lambda: drones_in_view(viewer), 10)
+
+
+def test_unticking_follow_leaves_the_camera_where_it_is(page_and_viewer):
+    page, viewer = page_and_viewer
+    assert wait_for(lambda: drones_in_view(viewer), 30)
+    page.bring_to_front()
+    # forced: the status lines above the tabs change height while the swarm flies, so the
+    # tabs never hold still for Playwright's stability check
+    page.get_by_role("tab", name="View").click(force=True)
+    page.get_by_text("Follow the swarm", exact=True).click(force=True)
+    assert wait_for(lambda: not viewer.options.follow, 10)
+    (client,) = viewer.server.get_clients().values()
+
+    def camera_now():
+        return np.array([*client.camera.position, *client.camera.look_at], dtype=float)
+
+    shown = [camera_now()]
+
+    def settled() -> bool:  # 3 s of reports that agree: the last moves sent have arrived
+        shown.append(camera_now())
+        return len(shown) > 30 and np.allclose(shown[-30], shown[-1], atol=1e-6)
+
+    assert wait_for(settled, 30, poll=0.1)
+    resting, moved = shown[-1], viewer.scene.camera.last_move
+    later = viewer.session.status()["time"] + 5.0  # the swarm flies on some 20 m
+    assert wait_for(lambda: viewer.session.status()["time"] > later, 30)
+    assert viewer.scene.camera.last_move == moved  # the server moved no camera
+    assert np.allclose(camera_now(), resting, atol=1e-6)  # and the browser's stayed
+    page.get_by_text("Follow the swarm", exact=True).click(force=True)
+    assert wait_for(lambda: viewer.scene.camera.last_move > moved, 10)
+    assert wait_for(lambda: not np.allclose(camera_now(), resting, atol=1e-3), 20)

@@ -17,13 +17,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import viser
 
 from server.viewer.colours import COLOUR_MODES
 from server.viewer.controls import ControlSet, field_label
+from server.viewer.host import GuiHost
 from server.viewer.lessons import LessonPicker
 from server.viewer.mission import MissionForm
 from server.viewer.plots import DroneInspector, MissionPlots, Plots
@@ -31,9 +32,6 @@ from sim.algorithms.olfati_saber import OlfatiSaberParams
 from sim.algorithms.vasarhelyi import VasarhelyiParams
 from sim.config import MapParams, QuirkParams, SimParams, SwarmParams
 from sim.realism import RealismParams
-
-if TYPE_CHECKING:
-    from server.viewer.viewer import Viewer
 
 SPEEDS: dict[str, float] = {
     "0.1x": 0.1,
@@ -152,7 +150,7 @@ def u_ref_to_orientation(u_ref: Any) -> float:
     return float(np.degrees(np.arctan2(-u_ref[1], -u_ref[0])) % 360.0)
 
 
-def build_gui(viewer: Viewer) -> Gui:
+def build_gui(viewer: GuiHost) -> Gui:
     """Add every panel to ``viewer.server`` and wire it to ``viewer``."""
     server = viewer.server
     gui = server.gui
@@ -229,7 +227,7 @@ def build_gui(viewer: Viewer) -> Gui:
     )
 
 
-def _add_orientation(viewer: Viewer, controls: ControlSet) -> None:
+def _add_orientation(viewer: GuiHost, controls: ControlSet) -> None:
     """SwarmLab's migration-direction knob, shown as an angle, editing ``swarm.u_ref``."""
     knob = viewer.server.gui.add_slider(
         field_label(SwarmParams, "u_ref") + " [deg]",
@@ -270,12 +268,12 @@ def _add_groups(
             controls.add_model(section, model, only=rest)
 
 
-def _speed_label(viewer: Viewer) -> str:
+def _speed_label(viewer: GuiHost) -> str:
     value = viewer.session.status()["speed"]
     return next((k for k, v in SPEEDS.items() if v == value), "1x (real time)")
 
 
-def _add_view_tab(tabs: viser.GuiTabGroupHandle, viewer: Viewer) -> viser.GuiNumberHandle[int]:
+def _add_view_tab(tabs: viser.GuiTabGroupHandle, viewer: GuiHost) -> viser.GuiNumberHandle[int]:
     gui = viewer.server.gui
     opts = viewer.options
     with tabs.add_tab("View", viser.Icon.EYE):
@@ -320,7 +318,7 @@ def _add_view_tab(tabs: viser.GuiTabGroupHandle, viewer: Viewer) -> viser.GuiNum
 
 
 def _add_replay_tab(
-    tabs: viser.GuiTabGroupHandle, viewer: Viewer
+    tabs: viser.GuiTabGroupHandle, viewer: GuiHost
 ) -> tuple[
     viser.GuiMarkdownHandle,
     viser.GuiSliderHandle[float],
@@ -360,7 +358,7 @@ def _add_replay_tab(
 
 def _add_drone_tab(
     tabs: viser.GuiTabGroupHandle,
-    viewer: Viewer,
+    viewer: GuiHost,
     replay_play: viser.GuiCheckboxHandle,
     replay_rate: viser.GuiDropdownHandle[str],
 ) -> DroneTab:

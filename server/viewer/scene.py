@@ -413,6 +413,11 @@ class FollowCamera:
         """Browsers (client ids) that look at another scene (a student's own swarm): left
         alone, and followed again after :meth:`release`."""
 
+    @property
+    def last_move(self) -> float:
+        """Wall time [s] the cameras were last moved (-inf: never)."""
+        return self._last_move
+
     def reset(self) -> None:
         """A new run: forget the heading; browsers keep their take-over state but re-arm."""
         self.heading = None

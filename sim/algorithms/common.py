@@ -10,8 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 if TYPE_CHECKING:
-    from sim.algorithms.registry import AlgorithmInput
-    from sim.config import SwarmParams
+    from sim.algorithms.registry import AlgorithmInput, SwarmView
 
 
 NAVIGATION_MODES = ("migration", "goal", "self_propulsion")
@@ -19,7 +18,7 @@ NAVIGATION_MODES = ("migration", "goal", "self_propulsion")
 
 
 def navigation_velocity(
-    pos: npt.NDArray[np.float64], vel: npt.NDArray[np.float64], swarm: SwarmParams
+    pos: npt.NDArray[np.float64], vel: npt.NDArray[np.float64], swarm: SwarmView
 ) -> npt.NDArray[np.float64]:
     """(N, 3) navigation term of spec §6.6, NED [m/s].
 
@@ -34,7 +33,7 @@ def navigation_velocity(
 
 
 def navigation_args(
-    swarm: SwarmParams,
+    swarm: SwarmView,
 ) -> tuple[int, npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """(mode code, u_ref, x_goal) of ``add_navigation_row`` (x_goal zeros if unset)."""
     x_goal = np.zeros(3) if swarm.x_goal is None else np.asarray(swarm.x_goal, dtype=np.float64)
@@ -107,6 +106,37 @@ def received_states(
     if rows is None or table is None:
         return False, NO_ROWS, NO_TABLE
     return True, rows, table
+
+
+@numba.njit(cache=True, inline="always")
+def neighbour_state(
+    i: int,
+    m: int,
+    pos: npt.NDArray[np.float64],
+    vel: npt.NDArray[np.float64],
+    nbr_idx: npt.NDArray[np.int64],
+    received: bool,
+    nbr_rows: npt.NDArray[np.int64],
+    table: npt.NDArray[np.float64],
+    table_up: bool,
+) -> tuple[float, float, float, float, float, float]:
+    """(p_j, v_j) of agent i's neighbour m, j = nbr_idx[i, m], as six floats: with
+    ``received`` (see ``received_states``) what i received, row nbr_rows[i, m] of ``table``,
+    with its z components negated when ``table_up`` (the table is NED, ``pos`` and ``vel``
+    (north, east, up)); else pos[j] and vel[j]."""
+    if received:
+        row = nbr_rows[i, m]
+        if table_up:
+            return (
+                table[row, 0], table[row, 1], -table[row, 2],
+                table[row, 3], table[row, 4], -table[row, 5],
+            )  # fmt: skip
+        return (
+            table[row, 0], table[row, 1], table[row, 2],
+            table[row, 3], table[row, 4], table[row, 5],
+        )  # fmt: skip
+    j = nbr_idx[i, m]
+    return pos[j, 0], pos[j, 1], pos[j, 2], vel[j, 0], vel[j, 1], vel[j, 2]
 
 
 NO_NOISE = np.zeros((0, 3))

@@ -24,7 +24,13 @@ import numpy as np
 import numpy.typing as npt
 
 from sim._params import FrozenModel, param
-from sim.algorithms.common import NO_ARENA, noise, received_states, saturate_row
+from sim.algorithms.common import (
+    NO_ARENA,
+    neighbour_state,
+    noise,
+    received_states,
+    saturate_row,
+)
 from sim.algorithms.registry import AlgorithmInput, register_algorithm
 from sim.parallel import PARALLEL
 
@@ -379,13 +385,10 @@ def _neighbour_terms(
     oz = 0.0
     for m in range(nbr_count[i]):
         j = nbr_idx[i, m]
-        if received:  # the table is NED: to (north, east, up)
-            row = nbr_rows[i, m]
-            px, py, pz = table[row, 0], table[row, 1], -table[row, 2]
-            wx, wy, wz = table[row, 3], table[row, 4], -table[row, 5]
-        else:
-            px, py, pz = pos[j, 0], pos[j, 1], pos[j, 2]
-            wx, wy, wz = vel[j, 0], vel[j, 1], vel[j, 2]
+        # a received row is NED: table_up turns it to (north, east, up), as pos and vel are
+        px, py, pz, wx, wy, wz = neighbour_state(
+            i, m, pos, vel, nbr_idx, received, nbr_rows, table, True
+        )
         dx = px - xi
         dy = py - yi
         dz = pz - zi

@@ -9,16 +9,55 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel
 
 if TYPE_CHECKING:
-    from sim.config import QuirkParams, SwarmParams
     from sim.neighbours import Neighbours
     from sim.world import World
+
+
+class SwarmView(Protocol):
+    """The swarm parameters the built-in laws read. At run time ``AlgorithmInput.swarm`` is
+    the whole ``swarm`` section (``sim.config.SwarmParams``), every field of it."""
+
+    @property
+    def d_ref(self) -> float: ...
+    @property
+    def v_ref(self) -> float: ...
+    @property
+    def u_ref(self) -> tuple[float, float, float]: ...
+    @property
+    def mode(self) -> str: ...
+    @property
+    def x_goal(self) -> tuple[float, float, float] | None: ...
+    @property
+    def r(self) -> float | None: ...
+    @property
+    def max_v(self) -> float | None: ...
+    @property
+    def max_a(self) -> float | None: ...
+    @property
+    def c_r(self) -> float: ...
+
+
+class QuirkView(Protocol):
+    """The quirk settings the built-in laws read. At run time ``AlgorithmInput.quirks`` is the
+    whole ``quirks`` section (``sim.config.QuirkParams``)."""
+
+    @property
+    def friction(self) -> str: ...
+    @property
+    def olfati_saturation(self) -> bool: ...
+    @property
+    def olfati_velocity_matching(self) -> str: ...
+    @property
+    def olfati_arena_ramp(self) -> str: ...
+    @property
+    def olfati_z_up_geometry(self) -> bool: ...
 
 
 @dataclass(frozen=True)
@@ -41,9 +80,9 @@ class AlgorithmInput:
     vel: npt.NDArray[np.float64]
     neighbours: Neighbours
     world: World
-    swarm: SwarmParams
+    swarm: SwarmView
     params: Any
-    quirks: QuirkParams
+    quirks: QuirkView
     dt: float
     rng: np.random.Generator
 

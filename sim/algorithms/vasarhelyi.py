@@ -27,6 +27,7 @@ from sim.algorithms.common import (
     NO_ARENA,
     add_navigation_row,
     navigation_args,
+    neighbour_state,
     noise,
     received_states,
     saturate_row,
@@ -254,14 +255,9 @@ def _neighbour_terms(
     oy = 0.0
     oz = 0.0
     for m in range(nbr_count[i]):
-        if received:
-            row = nbr_rows[i, m]
-            px, py, pz = table[row, 0], table[row, 1], table[row, 2]
-            wx, wy, wz = table[row, 3], table[row, 4], table[row, 5]
-        else:
-            j = nbr_idx[i, m]
-            px, py, pz = pos[j, 0], pos[j, 1], pos[j, 2]
-            wx, wy, wz = vel[j, 0], vel[j, 1], vel[j, 2]
+        px, py, pz, wx, wy, wz = neighbour_state(
+            i, m, pos, vel, nbr_idx, received, nbr_rows, table, False
+        )
         dx = px - xi
         dy = py - yi
         dz = pz - zi

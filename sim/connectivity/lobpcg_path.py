@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -11,10 +11,16 @@ import scipy.sparse as sp
 from sim.connectivity.aggregation import aggregates, coarse_matrix, laplacian_csr
 from sim.connectivity.lobpcg import laplacian_lobpcg
 
-if TYPE_CHECKING:
-    from sim.connectivity.lambda2 import Lambda2Cache
-
 FloatArray = npt.NDArray[np.float64]
+
+
+class BlockStart(Protocol):
+    """Where ``lobpcg_lambda2`` finds and leaves its start block and the Fiedler vector
+    (``sim.connectivity.Lambda2Cache`` is one)."""
+
+    fiedler: FloatArray | None
+    block: FloatArray | None
+
 
 LOBPCG_BLOCK = 3
 """Block size of LOBPCG: λ2 and the next two, so that nearly equal λ2, λ3 converge together."""
@@ -41,7 +47,7 @@ Measured errors are far smaller (about 1e-12 relative at N = 10 000)."""
 
 
 def lobpcg_lambda2(
-    graph: sp.csr_array, degree: FloatArray, cache: Lambda2Cache | None
+    graph: sp.csr_array, degree: FloatArray, cache: BlockStart | None
 ) -> float | None:
     """λ2 of a connected graph by LOBPCG, or None when it cannot vouch for the result.
 

@@ -8,17 +8,22 @@ accuracy when λ2 ≪ ε would not. Most of the time goes into the factorisation
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator, eigsh, splu
 
-if TYPE_CHECKING:
-    from sim.connectivity.lambda2 import Lambda2Cache
-
 FloatArray = npt.NDArray[np.float64]
+
+
+class FiedlerStart(Protocol):
+    """Where ``lu_lambda2`` finds and leaves its start vector
+    (``sim.connectivity.Lambda2Cache`` is one)."""
+
+    fiedler: FloatArray | None
+
 
 LAMBDA2_SHIFT = 1e-8
 """Shift ε of the sparse solver [Laplacian units]: it factorises L + εI, positive definite."""
@@ -31,7 +36,7 @@ LAMBDA2_NCV = 8
 """Lanczos basis size of the sparse solver."""
 
 
-def lu_lambda2(graph: sp.csr_array, degree: FloatArray, cache: Lambda2Cache | None) -> float:
+def lu_lambda2(graph: sp.csr_array, degree: FloatArray, cache: FiedlerStart | None) -> float:
     """λ2 of a connected graph (``degree`` its node degrees) by shift-invert Lanczos, from the
     Fiedler vector of ``cache`` when it has one (updated in place)."""
     n = graph.shape[0]

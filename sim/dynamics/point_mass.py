@@ -14,26 +14,22 @@ so that a step of the command is followed as 1 − e^(−t/τ).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 import numpy.typing as npt
 
-from sim.dynamics.registry import DynamicsSpec, register_dynamics
+from sim.dynamics.registry import DynamicsConfig, DynamicsSpec, register_dynamics
 from sim.state import SwarmState
 
-if TYPE_CHECKING:
-    from sim.config import Config
 
-
-def init_point_mass(pos: npt.NDArray[np.float64], config: Config) -> SwarmState:
+def init_point_mass(pos: npt.NDArray[np.float64], config: DynamicsConfig) -> SwarmState:
     """Agents at ``pos`` (N, 3), at rest (SwarmLab's initial velocities are zero, spec §9)."""
     return SwarmState(pos=np.array(pos, dtype=np.float64), vel=np.zeros_like(pos, dtype=float))
 
 
 def step_point_mass(
-    state: SwarmState, command: npt.NDArray[np.float64], dt: float, config: Config
+    state: SwarmState, command: npt.NDArray[np.float64], dt: float, config: DynamicsConfig
 ) -> SwarmState:
     """One step: velocity := command (N, 3) [m/s] (or toward it, ``realism.inertia_tau``);
     position += dt velocity."""

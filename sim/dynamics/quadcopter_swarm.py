@@ -29,21 +29,17 @@ does: zero thrust at t = 0, and the swarm first sinks (about 50 m in 10 s, spec 
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
-from sim.dynamics.registry import DynamicsSpec, register_dynamics
+from sim.dynamics.registry import DynamicsConfig, DynamicsSpec, register_dynamics
 from sim.state import SwarmState
 from sim.vehicles.battery import new_battery
 from sim.vehicles.pid import new_pid_memory
 from sim.vehicles.quadcopter.gains import QuadGains, compute_gains
 from sim.vehicles.quadcopter.kernel import quad_swarm_step
 from sim.vehicles.quadcopter.params import QuadcopterParams
-
-if TYPE_CHECKING:
-    from sim.config import Config
 
 Array = npt.NDArray[np.float64]
 
@@ -54,7 +50,7 @@ def gains_of(params: QuadcopterParams) -> QuadGains:
     return compute_gains(params)
 
 
-def init_quadcopter(pos: Array, config: Config) -> SwarmState:
+def init_quadcopter(pos: Array, config: DynamicsConfig) -> SwarmState:
     """Quadcopters at ``pos`` (N, 3) NED [m], level, at rest, PID loops reset (spec §12.2).
 
     With ``quadcopter.start = "hover"`` the vertical-speed integrator holds the hover thrust.
@@ -90,7 +86,9 @@ def init_quadcopter(pos: Array, config: Config) -> SwarmState:
     )
 
 
-def step_quadcopter(state: SwarmState, command: Array, dt: float, config: Config) -> SwarmState:
+def step_quadcopter(
+    state: SwarmState, command: Array, dt: float, config: DynamicsConfig
+) -> SwarmState:
     """One step of every quadcopter for NED velocity commands ``command`` (N, 3) [m/s], by the
     compiled kernel (:mod:`sim.vehicles.quadcopter.kernel`) on copies of the state's arrays."""
     out = {name: np.array(value, dtype=np.float64) for name, value in state.extra.items()}

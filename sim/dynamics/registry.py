@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -17,10 +17,22 @@ import numpy.typing as npt
 from sim.state import SwarmState
 
 if TYPE_CHECKING:
-    from sim.config import Config
+    from sim.realism.params import RealismParams
+    from sim.vehicles.quadcopter.params import QuadcopterParams
 
-StepFn = Callable[[SwarmState, npt.NDArray[np.float64], float, "Config"], SwarmState]
-InitFn = Callable[[npt.NDArray[np.float64], "Config"], SwarmState]
+
+class DynamicsConfig(Protocol):
+    """The configuration sections the built-in dynamics read. At run time ``config`` is the
+    whole run configuration (``sim.config.Config``)."""
+
+    @property
+    def quadcopter(self) -> QuadcopterParams: ...
+    @property
+    def realism(self) -> RealismParams: ...
+
+
+StepFn = Callable[[SwarmState, npt.NDArray[np.float64], float, DynamicsConfig], SwarmState]
+InitFn = Callable[[npt.NDArray[np.float64], DynamicsConfig], SwarmState]
 
 
 @dataclass(frozen=True)
