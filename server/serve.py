@@ -90,6 +90,7 @@ def run_serve(args: argparse.Namespace) -> int:
     from server.access import AccessPolicy
     from server.api import create_app
     from server.api.logs import configure_logging
+    from server.api.studies import manager_of
     from server.live import LiveSession
     from sim.config import load_config
 
@@ -100,6 +101,8 @@ def run_serve(args: argparse.Namespace) -> int:
     app = create_app(settings, live=session, policy=policy)
     viewer = _start_viewer(session, settings, app.state.store, policy)
     app.state.viewer = viewer
+    if viewer is not None:  # the viewer's tunings also show on the dashboard's Studies page
+        viewer.gui.tuning.share(manager_of(app), workers=settings.workers)
     session.start()
     server = uvicorn.Server(
         uvicorn.Config(

@@ -28,6 +28,7 @@ from server.viewer.host import GuiHost
 from server.viewer.lessons import LessonPicker
 from server.viewer.mission import MissionForm
 from server.viewer.plots import DroneInspector, MissionPlots, Plots
+from server.viewer.tuning_panel import TuningPanel
 from sim.algorithms.olfati_saber import OlfatiSaberParams
 from sim.algorithms.vasarhelyi import VasarhelyiParams
 from sim.config import MapParams, QuirkParams, SimParams, SwarmParams
@@ -137,6 +138,7 @@ class Gui:
     scrubber: viser.GuiSliderHandle[float]
     replay_play: viser.GuiCheckboxHandle
     drone: DroneTab
+    tuning: TuningPanel
 
 
 def orientation_to_u_ref(degrees: float) -> tuple[float, float, float]:
@@ -174,6 +176,8 @@ def build_gui(viewer: GuiHost) -> Gui:
     speed.on_update(lambda _: viewer.session.set_speed(SPEEDS[speed.value]))
     with gui.add_folder("Lessons", expand_by_default=False):
         LessonPicker(gui, viewer.session, viewer.notify)
+    with gui.add_folder("Tune the swarm", expand_by_default=False):
+        tuning = TuningPanel(gui, viewer.session, viewer.notify, store=viewer.store)
 
     tabs = gui.add_tab_group()
     with tabs.add_tab("Swarm", viser.Icon.USERS):
@@ -224,6 +228,7 @@ def build_gui(viewer: GuiHost) -> Gui:
         scrubber,
         replay_play,
         drone,
+        tuning,
     )
 
 

@@ -249,9 +249,10 @@ class Viewer:
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop the frame loop, any mission being computed and the viser server (the session
-        keeps running)."""
+        """Stop the frame loop, any mission being computed, a tuning of the panel's own and
+        the viser server (the session keeps running)."""
         self.runner.stop()
+        self.gui.tuning.close()
         self.sandboxes.stop()
         self._stop.set()
         if self._thread is not None:

@@ -1,0 +1,385 @@
+"""The presenter's "Tune the swarm" folder: goals in words over the live algorithm's settings, a
+short study of the live configuration, and the best trial replacing the live swarm (with the
+live duration) when it ends; one tuning at a time, Stop, failures in words; also from a
+browser."""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import shutil
+import threading
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+import pytest
+import viser
+
+from server.live import LiveSession
+from server.studies.manager import StudyManager
+from server.studies.spec import parse_spec
+from server.viewer.controls import config_value
+from server.viewer.tuning_panel import (
+    GOALS,
+    LENGTHS,
+    Length,
+    Refused,
+    TuningPanel,
+    base_data,
+    param_ranges,
+    plan_trials,
+    tune_spec,
+    write_base,
+)
+from sim.config import load_config, preset_names, read_preset, validate_config
+from tests.helpers import wait_for
+from tests.study_helpers import InlineExecutor
+
+SNAKE = re.compile(r"\b[a-z]+_[a-z0-9_]+\b")
+SPEC = re.compile(r"spec\s*§", re.IGNORECASE)
+TINY = Length(seconds=10.0, flight=2.0, min_trials=4, max_trials=4)
+"""Four trials of two-second flights."""
+
+
+def plain(text: str) -> list[str]:
+    return SNAKE.findall(text) + SPEC.findall(text)
+
+
+class FakeExecutor:
+    """Scores without simulating: a run's mean speed is its reference speed, so the fastest
+    candidate is the best (``reverse``: the one nearest the base's ``v_ref``, trial 0). With a
+    ``gate``, every batch waits for it; ``error`` makes every batch fail."""
+
+    workers = 1
+
+    def __init__(
+        self,
+        *,
+        gate: threading.Event | None = None,
+        error: Exception | None = None,
+        reverse: float | None = None,
+    ) -> None:
+        self.gate, self.error, self.reverse = gate, error, reverse
+        self.batches = 0
+
+    def run(self, configs: Sequence[dict[str, Any]]) -> Iterator[tuple[int, dict[str, Any]]]:
+        self.batches += 1
+        if self.gate is not None:
+            assert self.gate.wait(60), "the test never opened the gate"
+        if self.error is not None:
+            raise self.error
+        for index, config in enumerate(configs):
+            v_ref = config["swarm"]["v_ref"]
+            speed = -abs(v_ref - self.reverse) if self.reverse is not None else v_ref
+            yield (
+                index,
+                {
+                    "status": "done",
+                    "summary": {"speed_mean": {"mean": speed}, "union": {"min": 1.0}},
+                    "totals": {"agent_collision_steps": 0.0, "obstacle_collision_steps": 0.0},
+                    "phi": {},
+                    "n_agents": config["swarm"]["nb_agents"],
+                    "wall_seconds": 0.0,
+                    "where": "fake",
+                },
+            )
+
+    def close(self) -> None:
+        pass
+
+
+def small_config(**changes: Any):
+    values = {"swarm.nb_agents": 5, "map.enabled": False, "sim.end_time": 60, **changes}
+    return load_config(None, values)
+
+
+@pytest.fixture
+def live():
+    """A live session with its thread, paused: a restart to a preset is then taken at once
+    (playing, its first step could compile kernels for longer than a command may wait)."""
+    session = LiveSession(small_config(**{"swarm.v_ref": 2.0}), speed=math.inf, playing=False)
+    session.start()
+    yield session
+    session.stop()
+
+
+@pytest.fixture
+def gui():
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield server.gui
+    server.stop()
+
+
+def restart(session, config):
+    """Restart ``session`` with ``config`` and wait until its published state shows it."""
+    session.reset(config)
+    assert wait_for(lambda: session.config == config)
+
+
+def make_panel(gui, session, manager, notes):
+    panel = TuningPanel(
+        gui,
+        session,
+        lambda client, message, **kw: notes.append((kw.get("title"), message)),
+        lengths={"Tiny": TINY},
+    )
+    panel.share(manager, workers=1)
+    return panel
+
+
+# ------------------------------------------------------------------------------ the goals
+
+
+@pytest.mark.parametrize("preset", ["classroom", "paper_vasarhelyi", "paper_olfati_saber"])
+def test_every_goal_turns_two_to_four_settings_around_the_live_values(preset, tmp_path):
+    config = load_config(preset)
+    base = write_base(config, tmp_path)
+    algorithm = config.swarm.algorithm
+    for goal in GOALS:
+        ranges = param_ranges(goal, config)
+        assert 2 <= len(ranges) <= 4, (preset, goal.title, ranges)
+        for key, rng in ranges.items():
+            assert key.split(".")[0] in ("swarm", algorithm), key
+            value = config_value(config, key)
+            assert rng.low <= value <= rng.high, (key, rng, value)
+            assert not rng.log or rng.low > 0
+        spec = tune_spec(goal, config, base, trials=10, flight=20.0, batch=2)
+        assert spec.overrides == {"sim.end_time": 20.0} and spec.seeds == [config.sim.seed]
+        assert parse_spec(spec.model_dump(mode="json"), kind="tune") == spec
+        assert spec.config_for({"sim.end_time": config.sim.end_time}) == config  # the live one
+
+
+def test_goals_and_their_settings_are_described_in_words(live, gui, tmp_path):
+    panel = make_panel(gui, live, StudyManager(tmp_path, InlineExecutor), [])
+    assert list(panel.goals) == [
+        "Faster without collisions",
+        "Tighter and orderly",
+        "Safer around obstacles",
+    ]
+    for goal in GOALS:
+        for preset in ("classroom", "paper_olfati_saber"):
+            restart(live, load_config(preset))
+            text = panel.describe(goal)
+            assert not plain(text), text
+        assert not plain(goal.title) and not plain(goal.description)
+    restart(live, load_config("classroom"))
+    assert "Reference speed" in panel.describe(GOALS[0])
+    assert "Reference distance" in panel.describe(GOALS[1])
+    assert "Obstacle margin" in panel.describe(GOALS[2])
+
+
+def test_safer_around_obstacles_is_refused_in_open_sky(live, gui, tmp_path):
+    notes = []
+    panel = make_panel(gui, live, StudyManager(tmp_path, InlineExecutor), notes)
+    panel.goal.value = "Safer around obstacles"
+    assert panel.start() is None
+    assert "open sky" in notes[-1][1] and not plain(notes[-1][1])
+    assert not panel.running and live.status()["generation"] == 0
+    obstacle_knobs = [k for k in param_ranges(GOALS[0], live.config) if "shill" in k]
+    assert obstacle_knobs == []  # nor is an obstacle setting tried without obstacles
+
+
+def test_the_base_file_gives_the_live_configuration_back(tmp_path):
+    for name in preset_names("swarm"):
+        config = load_config(name)
+        assert validate_config(read_preset(write_base(config, tmp_path))) == config, name
+    changed = small_config(**{"swarm.v_ref": 3.3, "swarm.r": None, "realism.comm_range": 50.0})
+    with pytest.raises(Refused, match="Neighbourhood radius is switched off") as err:
+        base_data(changed)
+    assert not plain(str(err.value))
+    changed = small_config(**{"swarm.v_ref": 3.3, "realism.comm_range": 50.0})
+    assert validate_config(read_preset(write_base(changed, tmp_path))) == changed
+
+
+def test_the_length_sets_the_number_of_trials():
+    minute, three = LENGTHS["About 1 minute"], LENGTHS["About 3 minutes"]
+    assert minute.flight <= three.flight <= 30
+    fast = plan_trials(minute, 20.0, 0.01, 2)  # 0.25 s of computing per flight
+    assert fast == minute.max_trials
+    slow = plan_trials(minute, 20.0, 2.0, 1)  # a flight takes 50 s
+    assert slow == minute.min_trials
+    middle = plan_trials(three, 30.0, 0.1, 2)
+    assert three.min_trials < middle < three.max_trials
+    assert plan_trials(three, 30.0, 0.1, 4) > middle  # more workers, more trials
+    assert plan_trials(minute, 20.0, math.nan, 1) == plan_trials(minute, 20.0, 0.1, 1)
+
+
+# ------------------------------------------------------------------------------ a tuning
+
+
+def test_a_finished_tuning_restarts_the_live_swarm_with_the_best_trial(live, gui, tmp_path):
+    notes = []
+    manager = StudyManager(tmp_path, InlineExecutor)
+    panel = make_panel(gui, live, manager, notes)
+    before = live.config
+    study_id = panel.start()
+    assert study_id is not None and panel.running
+    assert wait_for(lambda: not panel.running, 300)
+    entry = manager.entry(study_id)
+    assert entry.state == "done" and entry.spec.trials == TINY.max_trials
+    detail = manager.detail(entry)
+    assert detail["title"].startswith("Viewer: Faster without collisions")  # the dashboard's
+    assert detail["trials"][0]["params"] == {k: config_value(before, k) for k in entry.spec.params}
+    best = detail["best"]
+    assert best["trial"] != 0  # a slow swarm (2 m/s): faster candidates beat it
+    assert wait_for(lambda: live.status()["generation"] == 1)
+    config = live.config
+    for key, value in best["params"].items():
+        assert config_value(config, key) == pytest.approx(value)
+    assert config.sim.end_time == before.sim.end_time == 60  # the live duration, not 2 s
+    assert config.sim.seed == before.sim.seed and config.swarm.nb_agents == 5
+    text = panel.status.content
+    assert text.startswith("**The tuned swarm flies:** Reference speed 2 → ")
+    assert "m/s" in text and f"trial {best['trial']} of 4" in text and not plain(text)
+    assert notes[-1][0] == "Tuned" and "Reference speed" in notes[-1][1]
+
+
+def test_when_no_candidate_beats_the_current_swarm_it_stays(live, gui, tmp_path):
+    notes = []
+    manager = StudyManager(tmp_path, lambda: FakeExecutor(reverse=2.0))
+    panel = make_panel(gui, live, manager, notes)
+    assert panel.start() is not None
+    assert wait_for(lambda: not panel.running, 60)
+    assert "beat the current swarm" in panel.status.content and not plain(panel.status.content)
+    assert live.status()["generation"] == 0 and live.config.swarm.v_ref == 2.0
+
+
+def test_start_while_a_tuning_runs_is_refused_and_stop_stops_it(live, gui, tmp_path):
+    notes = []
+    gate = threading.Event()
+    executor = FakeExecutor(gate=gate)
+    manager = StudyManager(tmp_path, lambda: executor)
+    panel = make_panel(gui, live, manager, notes)
+    study_id = panel.start()
+    assert study_id is not None and not panel.stop_button.disabled
+    assert panel.start_button.disabled  # one tuning at a time
+    assert wait_for(lambda: executor.batches == 1)  # trial 0 is flying
+    assert panel.start() is None
+    assert notes[-1] == ("Refused", "A tuning is already running: wait for it, or press Stop.")
+    assert panel.stop()
+    assert "Stopping" in panel.status.content and panel.stop_button.disabled
+    gate.set()  # the flights in progress end
+    assert wait_for(lambda: not panel.running, 60)
+    assert not panel.start_button.disabled
+    assert manager.entry(study_id).state == "cancelled"
+    assert executor.batches == 1  # no batch after Stop
+    assert panel.status.content == "Stopped after 1 of 4 trials; the live swarm is unchanged."
+    assert live.status()["generation"] == 0
+    assert not panel.stop()  # nothing runs now
+    assert notes[-1] == ("Refused", "No tuning is running.")
+
+
+def test_a_tuning_running_from_the_dashboard_is_not_doubled(live, gui, tmp_path):
+    notes = []
+    gate = threading.Event()
+    manager = StudyManager(tmp_path, lambda: FakeExecutor(gate=gate))
+    panel = make_panel(gui, live, manager, notes)
+    other = tune_spec(GOALS[0], live.config, write_base(live.config, tmp_path), 4, 2.0, 1)
+    manager.submit(other)  # as POST /api/studies would
+    assert panel.start() is None
+    assert "dashboard" in notes[-1][1] and not panel.running
+    gate.set()
+    manager.close()
+
+
+def test_a_failed_tuning_shows_its_error(live, gui, tmp_path):
+    notes = []
+    manager = StudyManager(tmp_path, lambda: FakeExecutor(error=RuntimeError("worker lost")))
+    panel = make_panel(gui, live, manager, notes)
+    assert panel.start() is not None
+    assert wait_for(lambda: not panel.running, 60)
+    assert panel.status.content == "The tuning failed: RuntimeError: worker lost"
+    assert notes[-1] == ("Tuning failed", "The tuning failed: RuntimeError: worker lost")
+    assert live.status()["generation"] == 0
+    assert panel.start() is not None  # a new tuning may start
+    assert wait_for(lambda: not panel.running, 60)
+
+
+def test_on_its_own_the_panel_runs_worker_processes_beside_the_store(live, gui, tmp_path):
+    class Store:
+        path = tmp_path / "runs.sqlite3"
+
+    notes = []
+    tiny = Length(seconds=5.0, flight=1.0, min_trials=2, max_trials=2)
+    panel = TuningPanel(
+        gui,
+        live,
+        lambda client, message, **kw: notes.append((kw.get("title"), message)),
+        store=Store(),
+        workers=1,
+        lengths={"Tiny": tiny},
+    )
+    try:
+        study_id = panel.start()
+        assert study_id is not None
+        assert panel.manager().root == tmp_path / "runs-viewer-studies"
+        assert wait_for(lambda: not panel.running, 180)  # a worker process starts first
+        entry = panel.manager().entry(study_id)
+        assert entry.state == "done", entry.error
+        assert notes[-1][0] in ("Tuned", "Tuning done"), notes
+        where = panel.manager().detail(entry)["trials"][0]["where"]
+        assert not where.endswith(f":{os.getpid()}")  # flown by a worker process
+    finally:
+        panel.close()
+
+
+def test_shared_with_the_api_the_tuning_is_on_the_studies_page(live, gui, tmp_path):
+    from fastapi.testclient import TestClient
+
+    from server.api import create_app
+    from server.api.studies import manager_of
+    from server.settings import Settings
+
+    app = create_app(Settings(db_path=tmp_path / "runs.sqlite3", workers=1))
+    app.state.studies = StudyManager(tmp_path / "runs-studies", FakeExecutor)
+    panel = make_panel(gui, live, manager_of(app), [])  # as swarmlab serve shares it
+    with TestClient(app) as client:
+        study_id = panel.start()
+        assert wait_for(lambda: not panel.running, 60)
+        listed = client.get("/api/studies").json()["items"]
+        assert [item["id"] for item in listed] == [study_id]
+        assert listed[0]["title"].startswith("Viewer: Faster without collisions")
+        detail = client.get(f"/api/studies/{study_id}").json()
+        assert detail["state"] == "done" and len(detail["trials"]) == TINY.max_trials
+        assert detail["best_preset"]["sim"]["end_time"] == TINY.flight  # the short flights
+    assert live.status()["generation"] == 1 and live.config.sim.end_time == 60
+
+
+# ------------------------------------------------------------------------------ in a browser
+
+CHROMIUM = "/usr/bin/chromium"
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
+def test_a_tuning_starts_from_the_presenters_panel_and_replaces_the_swarm(viewer, tmp_path):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    panel = viewer.gui.tuning
+    panel.share(StudyManager(tmp_path, FakeExecutor), workers=1)
+    panel.lengths["About 1 minute"] = TINY
+    generation = viewer.session.status()["generation"]
+    with sync_api.sync_playwright() as p:
+        chromium = p.chromium.launch(
+            executable_path=CHROMIUM,
+            headless=True,
+            args=[
+                "--no-sandbox",
+                "--use-angle=swiftshader",
+                "--enable-unsafe-swiftshader",
+                "--disable-background-networking",
+            ],
+        )
+        try:
+            page = chromium.new_page(viewport={"width": 1280, "height": 800})
+            page.goto(viewer.url)
+            page.get_by_role("button", name="Pause").wait_for(timeout=30_000)
+            page.bring_to_front()  # headless: frames, and so click checks, run in front
+            page.get_by_text("Tune the swarm", exact=True).click(timeout=30_000)
+            page.get_by_text("Score: mean speed", exact=False).wait_for(timeout=30_000)
+            page.get_by_role("button", name="Start tuning").click(timeout=30_000)
+            assert wait_for(lambda: viewer.session.status()["generation"] == generation + 1, 60)
+            page.get_by_text("The tuned swarm flies", exact=False).first.wait_for(timeout=30_000)
+            assert viewer.session.config.sim.end_time == 60
+        finally:
+            chromium.close()
