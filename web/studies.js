@@ -22,6 +22,11 @@ const EXAMPLE = {
   },
 };
 
+// The note of each study's "Open best in the viewer", kept across the page's refreshes while
+// its run runs.
+const bestNotes = new Map();
+const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
+
 const fmt = (v, digits = 4) => (v === null || v === undefined ? "–" : +(+v).toPrecision(digits));
 const badge = (h, state) => h("span", { class: `status ${state}` }, state);
 
@@ -129,6 +134,10 @@ export async function studyView(ui, id) {
       } catch (err) { note.textContent = err.message; }
     } }, "Apply best to the live session") : "",
     h("span", { id: "apply-note" }),
+    study.best ? h("button", { id: "best-run", disabled: bestNotes.get(id)?.dataset.busy === "1",
+      title: "Run the best configuration as a stored run and replay it in the 3D viewer",
+      onclick: () => openBest(ui, id) }, "Open best in the viewer") : "",
+    bestNotes.get(id) || h("span", { id: "best-run-note" }),
     h("button", { class: "plain", onclick: async () => {
       await api(`/api/studies/${id}`, { method: "DELETE" }).catch((e) => alert(e.message));
       location.hash = "#/studies";
@@ -139,4 +148,46 @@ export async function studyView(ui, id) {
     charts,
     h("section", {}, h("h2", {}, "Best trials"), best));
   if (ACTIVE.includes(study.state)) schedule(() => studyView(ui, id), 1500);
+}
+
+// "Open best in the viewer": run the best configuration as a stored run, follow it as the
+// run's page does, then replay it in the viewer; the note links the viewer and the run's page.
+async function openBest(ui, id) {
+  const { api, h } = ui;
+  const note = document.getElementById("best-run-note");
+  bestNotes.set(id, note);
+  const setBusy = (busy) => {
+    note.dataset.busy = busy ? "1" : "";
+    const button = document.getElementById("best-run");
+    if (button) button.disabled = busy;
+  };
+  setBusy(true);
+  let page = "";
+  try {
+    const run = await api(`/api/studies/${id}/best-run`, { method: "POST" });
+    page = h("a", { href: `#/runs/${run.id}`, id: "best-run-page" }, "the run's page");
+    const status = badge(h, run.status), bar = h("progress", { max: 1, value: 0 });
+    note.replaceChildren(`trial ${run.trial} runs `, status, " ", bar, " · ", page);
+    let state = run;
+    while (ACTIVE.includes(state.status)) {
+      await sleep(1000);
+      state = await api(`/api/runs/${run.id}`);
+      status.className = `status ${state.status}`;
+      status.textContent = state.status;
+      bar.value = state.status === "done" ? 1 : state.progress || 0;
+    }
+    if (state.status !== "done") {
+      note.replaceChildren(`the run of trial ${run.trial} is ${state.status}`,
+        state.error ? `: ${state.error}` : "", " · ", page);
+      return;
+    }
+    const opened = await api(`/api/runs/${run.id}/open-in-viewer`, { method: "POST" });
+    note.replaceChildren(`trial ${run.trial} replays in the viewer · `,
+      h("a", { href: opened.viewer_url, target: "_blank", id: "best-run-viewer" }, "open the viewer"),
+      " · ", page);
+  } catch (err) {
+    note.replaceChildren(err.message, page ? " · " : "", page);
+  } finally {
+    setBusy(false);
+  }
 }

@@ -1,4 +1,5 @@
-"""``/api/studies``: start, follow and delete tuning studies (presenter only).
+"""``/api/studies``: start, follow and delete tuning studies, and fly their best configuration
+live or as a stored run (presenter only).
 
 A study is the body of a ``swarmlab tune`` file as JSON; it runs in the background (one at a
 time, on the server's worker processes) and its folder sits beside the run store
@@ -18,16 +19,22 @@ from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request, Respons
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 
-from server.api.deps import LiveDep, SettingsDep
-from server.api.errors import RETRY_AFTER, StrictJSONRoute, error_response
+from server.api.deps import LiveDep, ManagerDep, SettingsDep
+from server.api.errors import RETRY_AFTER, STORE_FULL, StrictJSONRoute, error_response
 from server.api.guard import authorize
-from server.api.study_schemas import StudyAccepted, StudyApplied, StudyList, StudyPublic
-from server.runs import check_limits
+from server.api.study_schemas import (
+    StudyAccepted,
+    StudyApplied,
+    StudyBestRun,
+    StudyList,
+    StudyPublic,
+)
+from server.runs import QueueFull, check_limits
 from server.settings import Settings
 from server.studies.executors import LocalExecutor
-from server.studies.manager import StudyManager, StudyQueueFull
+from server.studies.manager import Entry, StudyManager, StudyQueueFull
 from server.studies.spec import SpecError, TuneSpec, check_spec
-from sim.config import ConfigError, preset_names
+from sim.config import Config, ConfigError, preset_names
 
 MAX_RUNS = 2000
 """Most runs (trials x seeds) of a study started over REST."""
@@ -39,6 +46,22 @@ NO_BEST = {
     422: error_response("The best configuration is past this server's limits"),
     503: error_response("The live simulation did not take the restart", headers=RETRY_AFTER),
 }
+NO_BEST_RUN = {
+    202: {
+        "description": "Queued: follow the run at `url` (also the Location header), then "
+        "replay it with `POST open_in_viewer_url`",
+        "headers": {"Location": {"description": "The run's URL", "schema": {"type": "string"}}},
+    },
+    404: error_response("No study with this id"),
+    409: NO_BEST[409],
+    422: NO_BEST[422],
+    429: error_response("The run queue is full", headers=RETRY_AFTER),
+    507: STORE_FULL,
+}
+TITLE_LENGTH: int = next(
+    rule.max_length for rule in Config.model_fields["title"].metadata if hasattr(rule, "max_length")
+)
+"""Longest run title (``Config.title``'s limit)."""
 
 router = APIRouter(prefix="/api/studies", tags=["studies"], route_class=StrictJSONRoute)
 _create_lock = threading.Lock()
@@ -180,12 +203,8 @@ def delete_study(study_id: str, request: Request) -> Response:
     return Response(status_code=204)
 
 
-@router.post("/{study_id}/apply", response_model=StudyApplied, responses=NO_BEST)
-def apply_best(
-    study_id: str, request: Request, live: LiveDep, settings: SettingsDep
-) -> dict[str, Any]:
-    """Restart the live session from t = 0 with the study's best configuration: its base, its
-    overrides and the best trial's parameters (on the base's seed)."""
+def _best_of(request: Request, study_id: str) -> tuple[Entry, dict[str, Any]]:
+    """The study and its best trial: 404 for an unknown study, 409 before a trial ends."""
     manager = manager_of(request.app)
     entry = manager.entry(study_id)
     if entry is None:
@@ -193,6 +212,16 @@ def apply_best(
     best = manager.detail(entry)["best"]
     if best is None:
         raise HTTPException(409, f"study {study_id!r} has no finished trial yet")
+    return entry, best
+
+
+@router.post("/{study_id}/apply", response_model=StudyApplied, responses=NO_BEST)
+def apply_best(
+    study_id: str, request: Request, live: LiveDep, settings: SettingsDep
+) -> dict[str, Any]:
+    """Restart the live session from t = 0 with the study's best configuration: its base, its
+    overrides and the best trial's parameters (on the base's seed)."""
+    entry, best = _best_of(request, study_id)
     try:
         config = entry.spec.config_for(best["params"])
         check_limits(config, settings)
@@ -204,5 +233,61 @@ def apply_best(
     return {
         "trial": best["trial"],
         "config": config.model_dump(mode="json"),
+        "viewer_url": settings.resolved_viewer_url,
+    }
+
+
+def best_title(base_title: str, study_id: str, trial: int) -> str:
+    """``<base title> · best of study ID, trial N``, the base title shortened to fit."""
+    suffix = f" · best of study {study_id}, trial {trial}"
+    room = TITLE_LENGTH - len(suffix)
+    if len(base_title) > room:
+        base_title = base_title[: room - 1] + "…"
+    return base_title + suffix
+
+
+def best_config(entry: Entry, best: dict[str, Any]) -> Config:
+    """The study's best configuration (base, overrides, the best trial's parameters, on the
+    base's seed) titled as the best of the study."""
+    config = entry.spec.config_for(best["params"])
+    title = best_title(config.title or entry.spec.base, entry.id, best["trial"])
+    return entry.spec.config_for({**best["params"], "title": title})
+
+
+@router.post(
+    "/{study_id}/best-run", status_code=202, response_model=StudyBestRun, responses=NO_BEST_RUN
+)
+def best_run(
+    study_id: str,
+    request: Request,
+    response: Response,
+    runs: ManagerDep,
+    settings: SettingsDep,
+) -> dict[str, Any]:
+    """Queue the study's best configuration as a stored run: its base, its overrides and the
+    best trial's parameters on the base's seed, titled ``<base title> · best of study ID,
+    trial N``. The run keeps the base as its preset and the overrides and parameters as its
+    overrides; once it is done, ``POST open_in_viewer_url`` replays it in the 3D viewer."""
+    entry, best = _best_of(request, study_id)
+    try:
+        config = best_config(entry, best)
+        check_limits(config, settings)
+    except ConfigError as err:  # a server whose limits changed since the study ran
+        raise HTTPException(422, str(err)) from None
+    overrides = {**entry.spec.overrides, **best["params"]}
+    try:
+        run_id = runs.submit(config, preset=entry.spec.base, overrides=overrides)
+    except QueueFull as err:
+        raise HTTPException(429, str(err), headers={"Retry-After": str(err.retry_after)}) from None
+    url = str(request.url_for("get_run", run_id=run_id))
+    response.headers["Location"] = url
+    return {
+        "id": run_id,
+        "status": "queued",
+        "trial": best["trial"],
+        "title": config.title,
+        "url": url,
+        "page_url": f"{request.base_url}#/runs/{run_id}",
+        "open_in_viewer_url": str(request.url_for("open_in_viewer", run_id=run_id)),
         "viewer_url": settings.resolved_viewer_url,
     }

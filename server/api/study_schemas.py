@@ -74,3 +74,19 @@ class StudyApplied(BaseModel):
     trial: int = Field(description="The best trial, whose parameters are in force")
     config: dict[str, Any] = Field(description="The configuration the live session restarted with")
     viewer_url: str = Field(description="The live session in the 3D viewer")
+
+
+class StudyBestRun(BaseModel):
+    """The study's best configuration, queued as a stored run: follow it at ``url``, then
+    replay it in the viewer with ``open_in_viewer_url``."""
+
+    id: str = Field(description="The new run's id")
+    status: Literal["queued"]
+    trial: int = Field(description="The best trial, whose parameters the run has")
+    title: str = Field(description="The run's title: '<base title> · best of study ID, trial N'")
+    url: str = Field(description="The run (GET /api/runs/{id}); also the Location header")
+    page_url: str = Field(description="The run's page in the dashboard")
+    open_in_viewer_url: str = Field(
+        description="POST here once the run is done to replay it in the 3D viewer"
+    )
+    viewer_url: str = Field(description="The 3D viewer")

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
-from server.studies.spec import SweepSpec, TuneSpec, load_spec
+from server.studies.spec import StudySpec, SweepSpec, TuneSpec, load_spec
 
 
 def add_study_parsers(sub: Any) -> None:
@@ -37,13 +38,17 @@ def _common(parser: argparse.ArgumentParser, outputs: str) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _executor(args: argparse.Namespace) -> Any:
+def _executor(args: argparse.Namespace, spec: StudySpec, at_once: int) -> Any:
+    """The executor of ``--workers`` / ``--ray``: local workers no more than the ``at_once``
+    runs the study ever has in flight, warmed up on the spec's base."""
     from server.studies.executors import make_executor
     from server.studies.spec import SpecError
 
     if args.workers is not None and args.workers < 1:
         raise SpecError(f"--workers: must be >= 1, got {args.workers}")
-    return make_executor(ray=args.ray, workers=args.workers)
+    workers = min(args.workers or os.cpu_count() or 1, max(1, at_once))
+    base = spec.config_for({}).model_dump(mode="json")
+    return make_executor(ray=args.ray, workers=workers, warm_up=base)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -54,7 +59,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec, kind="sweep")
     assert isinstance(spec, SweepSpec)
     total = len(sweep_runs(spec))
-    executor = _executor(args)
+    executor = _executor(args, spec, total)
     with tqdm(total=total, unit="run", disable=args.quiet, file=sys.stderr, desc="sweep") as bar:
         try:
             run_sweep(spec, args.out, executor, progress=lambda done, _: bar.update(done - bar.n))
@@ -72,7 +77,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     spec = load_spec(args.spec, kind="tune")
     assert isinstance(spec, TuneSpec)
-    executor = _executor(args)
+    executor = _executor(args, spec, spec.batch * len(spec.seeds))
     with tqdm(
         total=spec.trials,
         unit="trial",

@@ -34,8 +34,8 @@ from server.studies.tune import (
     best_preset,
     best_trials,
     objective_names,
+    open_storage,
     run_tune,
-    storage_url,
 )
 
 log = logging.getLogger(__name__)
@@ -222,7 +222,7 @@ class StudyManager:
         opening it while the study creates it would race the schema's creation)."""
         if entry.study is None and (entry.folder / "study.json").exists():
             entry.study = optuna.load_study(
-                study_name=STUDY_NAME, storage=storage_url(entry.folder)
+                study_name=STUDY_NAME, storage=open_storage(entry.folder)
             )
         return entry.study
 

@@ -18,9 +18,11 @@ overrides and the best trial's values) and ``study.json``.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import math
+import sqlite3
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -62,6 +64,25 @@ ProgressFn = Callable[[Progress], None]
 def storage_url(out: Path) -> str:
     """Optuna's storage of the study in ``out``."""
     return f"sqlite:///{(out / DB_FILE).resolve()}"
+
+
+def _connect(path: str) -> sqlite3.Connection:
+    """A connection to the study's SQLite file in write-ahead-log mode, synced at checkpoints
+    only: a commit then costs a tenth of a millisecond instead of a disk sync (Optuna commits
+    about 30 times per trial). A crash of the machine may lose the last commits; resuming then
+    runs their batch again."""
+    connection = sqlite3.connect(path, check_same_thread=False)
+    connection.execute("PRAGMA journal_mode=WAL")
+    connection.execute("PRAGMA synchronous=NORMAL")
+    return connection
+
+
+def open_storage(out: Path) -> optuna.storages.RDBStorage:
+    """Optuna's storage of the study in ``out`` (see :func:`_connect`)."""
+    path = str((out / DB_FILE).resolve())
+    return optuna.storages.RDBStorage(
+        storage_url(out), engine_kwargs={"creator": functools.partial(_connect, path)}
+    )
 
 
 def distributions(spec: TuneSpec) -> dict[str, BaseDistribution]:
@@ -113,7 +134,7 @@ def open_study(spec: TuneSpec, out: Path) -> optuna.Study:
     fresh = not (out / DB_FILE).exists()
     directions = ["maximize"] * len(spec.objectives())
     study = optuna.create_study(
-        storage=storage_url(out),
+        storage=open_storage(out),
         study_name=STUDY_NAME,
         directions=directions,
         load_if_exists=True,
