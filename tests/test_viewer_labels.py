@@ -8,6 +8,7 @@ Playwright) read what a person sees in every tab with every folder open.
 import math
 import re
 import shutil
+import threading
 
 import pytest
 from pydantic import BaseModel
@@ -361,3 +362,19 @@ def test_a_typed_value_outside_the_range_is_refused_in_view(page, viewer):
     assert wait_for(lambda: viewer.session.status()["generation"] == generation + 1)
     assert viewer.session.config.swarm.v_ref == before  # never clipped to 20
     assert math.isclose(float(box.input_value()), before)
+
+
+def test_a_refresh_between_a_typed_value_and_its_check_does_not_swallow_the_refusal(viewer):
+    """The frame loop's refresh (``sync``) may run after a box took a value and before the
+    box's callback checked it: it must leave that value to the callback, which refuses it."""
+    controls = viewer.gui.controls
+    drones = controls.controls["swarm.nb_agents"].handles[0]
+    typed = threading.Thread(target=lambda: setattr(drones, "value", 60_000))
+    with controls._lock:  # the refresh holds the lock: the callback has to wait
+        typed.start()
+        assert wait_for(lambda: drones.value == 60_000)  # taken by the box, not yet checked
+        controls.sync(viewer.session.config)
+        assert drones.value == 60_000  # left to the callback
+    typed.join(10)
+    assert "Number of drones" in controls.last_notice and controls.pending == {}
+    assert drones.value == 12

@@ -357,6 +357,9 @@ class ControlSet:
         self._notify = notify
         self._lock = threading.RLock()
         self._quiet = False
+        self._shown: dict[str, Any] = {}
+        """Each control's value as last shown or handled: a control that reads otherwise holds
+        a change whose callback has not run yet, which ``sync`` must not overwrite."""
         self.controls: dict[str, Control] = {}
         self.pending: dict[str, Any] = {}
         self.last_error: str | None = None
@@ -575,6 +578,7 @@ class ControlSet:
 
     def _register(self, control: Control) -> None:
         self.controls[control.key] = control
+        self._shown[control.key] = control.read()
         for handle in control.handles:
             handle.on_update(lambda event, c=control: self._changed(c, event.client))
 
@@ -584,27 +588,34 @@ class ControlSet:
         with self._lock:
             if self._quiet:
                 return
-            value = control.read()
-            current = self.pending.get(control.key, config_value(self._session.config, control.key))
-            if same_value(value, current):
-                return
-            refusal = control.refuse(value, current)
-            if refusal is not None:
-                self._refuse(control, client, f"{control.key}: {value} is out of range", refusal)
-                self._display(control, current)
-                return
             try:
-                if control.live:
-                    self._session.set_params({control.key: value})
-                else:
-                    self._check_restart({**self.pending, control.key: value})
-                    self.pending[control.key] = value
-                    self.on_pending()
-            except ConfigError as err:
-                self._refuse(control, client, str(err), plain_message(str(err)))
-                self._display(control, current)
-                return
-            control.fit(value)
+                self._handle_change(control, client)
+            finally:
+                self._shown[control.key] = control.read()
+
+    def _handle_change(self, control: Control, client: viser.ClientHandle | None) -> None:
+        """Apply, queue or refuse the value ``control`` reads (called under the lock)."""
+        value = control.read()
+        current = self.pending.get(control.key, config_value(self._session.config, control.key))
+        if same_value(value, current):
+            return
+        refusal = control.refuse(value, current)
+        if refusal is not None:
+            self._refuse(control, client, f"{control.key}: {value} is out of range", refusal)
+            self._display(control, current)
+            return
+        try:
+            if control.live:
+                self._session.set_params({control.key: value})
+            else:
+                self._check_restart({**self.pending, control.key: value})
+                self.pending[control.key] = value
+                self.on_pending()
+        except ConfigError as err:
+            self._refuse(control, client, str(err), plain_message(str(err)))
+            self._display(control, current)
+            return
+        control.fit(value)
 
     def _refuse(
         self, control: Control, client: viser.ClientHandle | None, error: str, notice: str
@@ -657,6 +668,7 @@ class ControlSet:
             control.show(value)
         finally:
             self._quiet = False
+            self._shown[control.key] = control.read()
 
     def sync(self, config: Config) -> None:
         """Show ``config``'s values (changed elsewhere, e.g. through the REST API)."""
@@ -664,8 +676,11 @@ class ControlSet:
             for key, control in self.controls.items():
                 if key in self.pending:
                     continue
+                shown = control.read()
+                if not same_value(shown, self._shown.get(key, shown)):
+                    continue  # a change on its way to _changed, which decides on it
                 value = config_value(config, key)
-                if not same_value(control.read(), value):
+                if not same_value(shown, value):
                     self._display(control, value)
 
     def handles(self) -> Iterator[viser.GuiInputHandle[Any]]:
