@@ -50,6 +50,10 @@ CLIENT_BUILD = Path(viser.__file__).parent / "client" / "build"
 MAX_MESSAGE_BYTES = 50 * 1024 * 1024
 """Largest websocket message relayed (viser's own limit)."""
 
+UPSTREAM_CLOSE_TIMEOUT = 1.0
+"""Longest wait for viser to answer the close of a relayed connection [s] (on loopback; without
+it a browser that left could hold the gate's shutdown for websockets' default 10 s)."""
+
 GATE_HEADER = "X-Swarmlab-Gate"
 """The header carrying the gate's secret to the private viser servers (no browser can set a
 header on a websocket, so a page that finds a private port is still turned away)."""
@@ -211,6 +215,7 @@ class ViewerGate:
                 max_size=MAX_MESSAGE_BYTES,
                 compression=None,
                 ping_interval=None,
+                close_timeout=UPSTREAM_CLOSE_TIMEOUT,
             ) as upstream:
                 pumps = [
                     asyncio.create_task(_pump(client, upstream)),
