@@ -26,7 +26,13 @@ from sim import Simulation, load_config
 from sim.config import preset_names
 from sim.parallel import set_threads
 
-LESSONS = ["lesson_alignment_off", "lesson_alignment_on", "lesson_obstacles", "lesson_repulsion"]
+LESSONS = [
+    "lesson_alignment_off",
+    "lesson_alignment_on",
+    "lesson_obstacles",
+    "lesson_repulsion",
+    "lesson_side_by_side",
+]
 FOV = math.radians(75.0)  # viser's default vertical field of view
 
 

@@ -1,10 +1,12 @@
-"""The GUI panels: Simulation on top, then tabs Swarm, Algorithm, View, Plots, Replay, Drone.
+"""The GUI panels: Simulation, Lessons and Tune the swarm on top, then tabs Swarm, Algorithm,
+View, Plots, Replay, Drone.
 
 Panels follow SwarmLab's GUIs (spec §18): the swarm GUI's controls (Swarm tab), every gain of
 both algorithms (Algorithm tab), and the drone GUI (Drone tab: fly a single-drone mission and
 replay it with its state plots). One player shows replays: the Replay and Drone tabs' playing
-and speed controls mirror each other. The GUI is shared: every browser sees and edits the same
-controls.
+and speed controls mirror each other. These are the presenter's panels: every presenter browser
+sees and edits the same controls; the audience's browsers get panels of their own
+(``server.viewer.audience``) with no control of the demo.
 
 Everything shown is plain words for a class (labels are the fields' titles, see
 ``server.viewer.controls``), grouped by idea: the Swarm tab's folders (``SWARM_GROUPS``) and,
