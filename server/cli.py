@@ -116,11 +116,13 @@ def _parser() -> argparse.ArgumentParser:
     from server.reproduce import add_reproduce_parser
     from server.serve import add_serve_parser
     from server.studies.cli import add_study_parsers
+    from server.warm import add_warm_parser
 
     add_bench_parser(sub)
     add_reproduce_parser(sub)
     add_serve_parser(sub)
     add_study_parsers(sub)
+    add_warm_parser(sub)
     return parser
 
 
