@@ -152,6 +152,7 @@ def test_an_exposed_viewer_needs_a_policy():
 CHROMIUM = "/usr/bin/chromium"
 
 
+@pytest.mark.slow  # about 20 s; tests/test_sandbox_browser.py checks the audience page too
 @pytest.mark.browser
 @pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
 def test_an_audience_page_shows_no_controls_and_the_presenter_page_does(guarded):

@@ -117,6 +117,7 @@ def test_a_stored_run_replays(page_and_viewer, tmp_path):
     assert wait_for(lambda: abs(viewer.replay_time - start) > 0.5)
 
 
+@pytest.mark.slow  # about 15 s; tests/test_viewer_mission.py flies missions without a browser
 def test_fly_mission_shows_the_drone_and_its_time_advances(page_and_viewer):
     page, viewer = page_and_viewer
     page.get_by_role("tab", name="Drone").click()
