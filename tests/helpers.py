@@ -56,3 +56,19 @@ def wait_for(predicate: Any, timeout: float = 15.0, poll: float = 0.02) -> bool:
             return True
         time.sleep(poll)
     return False
+
+
+CHROMIUM = "/usr/bin/chromium"
+"""Debian's Chromium (the browser tests skip without it)."""
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+]
+"""Software WebGL, and nothing sent beyond the loopback range by the browser itself."""
+
+
+def launch_chromium(playwright: Any) -> Any:
+    """A headless Debian Chromium of ``playwright`` (a sync_playwright() context)."""
+    return playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)

@@ -15,7 +15,7 @@ from server.access import AccessPolicy
 from server.live import LiveSession
 from server.viewer import Viewer
 from sim.config import load_config
-from tests.helpers import wait_for
+from tests.helpers import CHROMIUM, launch_chromium, wait_for
 
 TOKEN = "presenter-secret"
 CODE = "ABC234"
@@ -149,25 +149,13 @@ def test_an_exposed_viewer_needs_a_policy():
         Viewer(LiveSession(config), host="0.0.0.0", port=0)
 
 
-CHROMIUM = "/usr/bin/chromium"
-
-
 @pytest.mark.slow  # about 20 s; tests/test_sandbox_browser.py checks the audience page too
 @pytest.mark.browser
 @pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
 def test_an_audience_page_shows_no_controls_and_the_presenter_page_does(guarded):
     sync_api = pytest.importorskip("playwright.sync_api")
     with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=CHROMIUM,
-            headless=True,
-            args=[
-                "--no-sandbox",
-                "--use-angle=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--disable-background-networking",
-            ],
-        )
+        browser = launch_chromium(p)
         try:
             audience = browser.new_context().new_page()
             audience.goto(f"{guarded.url}/?join={CODE}")

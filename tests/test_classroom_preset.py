@@ -25,6 +25,7 @@ from server.viewer.scene import (
 from sim import Simulation, load_config
 from sim.config import preset_names
 from sim.parallel import set_threads
+from tests.helpers import CHROMIUM
 
 LESSONS = [
     "lesson_alignment_off",
@@ -324,8 +325,6 @@ def test_a_user_who_moves_the_camera_takes_it_over_until_follow_is_ticked_again(
 # ------------------------------------------------------------------------------------------
 # The same in a real browser: viser's camera reports, a mouse drag, Follow ticked again
 
-CHROMIUM = "/usr/bin/chromium"
-
 
 @pytest.mark.browser
 @pytest.mark.slow  # about 40 s: a headless Chromium renders this scene at about 1 frame/s
@@ -334,7 +333,7 @@ def test_a_mouse_drag_in_the_browser_takes_the_camera_over():
     playwright = pytest.importorskip("playwright.sync_api")
     from server.live import LiveSession
     from server.viewer import Viewer
-    from tests.helpers import wait_for
+    from tests.helpers import launch_chromium, wait_for
 
     config = load_config(
         "classroom", {"swarm.nb_agents": 12, "map.density": 0.01, "sim.end_time": 300}
@@ -345,11 +344,7 @@ def test_a_mouse_drag_in_the_browser_takes_the_camera_over():
     viewer.start()
     try:
         with playwright.sync_playwright() as p:
-            browser = p.chromium.launch(
-                executable_path=CHROMIUM,
-                headless=True,
-                args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
-            )
+            browser = launch_chromium(p)
             page = browser.new_page(viewport={"width": 1000, "height": 700})
             page.goto(viewer.url)
             assert wait_for(lambda: len(viewer.server.get_clients()) == 1, timeout=60)

@@ -11,7 +11,7 @@ import viser
 from server.live import LiveSession
 from server.viewer.lessons import CLASSROOM, LessonPicker, lessons
 from sim.config import ConfigError, load_config, preset_names
-from tests.helpers import wait_for
+from tests.helpers import CHROMIUM, launch_chromium, wait_for
 
 SNAKE = re.compile(r"\b[a-z]+_[a-z0-9_]+\b")
 
@@ -69,24 +69,12 @@ def test_a_lesson_that_cannot_be_built_is_refused_in_words(picker, monkeypatch):
     assert session.status()["generation"] == 0  # the running swarm is untouched
 
 
-CHROMIUM = "/usr/bin/chromium"
-
-
 @pytest.mark.browser
 @pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
 def test_a_lesson_starts_from_the_presenters_panel(viewer):
     sync_api = pytest.importorskip("playwright.sync_api")
     with sync_api.sync_playwright() as p:
-        chromium = p.chromium.launch(
-            executable_path=CHROMIUM,
-            headless=True,
-            args=[
-                "--no-sandbox",
-                "--use-angle=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--disable-background-networking",
-            ],
-        )
+        chromium = launch_chromium(p)
         try:
             page = chromium.new_page(viewport={"width": 1280, "height": 800})
             page.goto(viewer.url)

@@ -20,9 +20,8 @@ from server.viewer import Viewer
 from server.viewer.audience import OWN_LABEL, OWN_SWARM, WATCHING
 from server.viewer.sandbox_panel import BACK, OWN_ROOT
 from sim.config import load_config
-from tests.helpers import wait_for
+from tests.helpers import CHROMIUM, launch_chromium, wait_for
 
-CHROMIUM = "/usr/bin/chromium"
 playwright = pytest.importorskip("playwright.sync_api")
 pytestmark = [
     pytest.mark.browser,
@@ -36,16 +35,7 @@ SHARED_CONTROLS = ("Play", "Pause", "Reset", "Apply and restart", "Save live run
 @pytest.fixture(scope="module")
 def browser():
     with playwright.sync_playwright() as p:
-        chromium = p.chromium.launch(
-            executable_path=CHROMIUM,
-            headless=True,
-            args=[
-                "--no-sandbox",
-                "--use-angle=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--disable-background-networking",
-            ],
-        )
+        chromium = launch_chromium(p)
         yield chromium
         chromium.close()
 

@@ -33,7 +33,7 @@ from server.viewer.tuning_panel import (
     write_base,
 )
 from sim.config import load_config, preset_names, read_preset, validate_config
-from tests.helpers import wait_for
+from tests.helpers import CHROMIUM, launch_chromium, wait_for
 from tests.study_helpers import InlineExecutor
 
 SNAKE = re.compile(r"\b[a-z]+_[a-z0-9_]+\b")
@@ -348,8 +348,6 @@ def test_shared_with_the_api_the_tuning_is_on_the_studies_page(live, gui, tmp_pa
 
 # ------------------------------------------------------------------------------ in a browser
 
-CHROMIUM = "/usr/bin/chromium"
-
 
 @pytest.mark.browser
 @pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
@@ -360,16 +358,7 @@ def test_a_tuning_starts_from_the_presenters_panel_and_replaces_the_swarm(viewer
     panel.lengths["About 1 minute"] = TINY
     generation = viewer.session.status()["generation"]
     with sync_api.sync_playwright() as p:
-        chromium = p.chromium.launch(
-            executable_path=CHROMIUM,
-            headless=True,
-            args=[
-                "--no-sandbox",
-                "--use-angle=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--disable-background-networking",
-            ],
-        )
+        chromium = launch_chromium(p)
         try:
             page = chromium.new_page(viewport={"width": 1280, "height": 800})
             page.goto(viewer.url)

@@ -16,9 +16,8 @@ from server.live import LiveSession
 from server.viewer import Viewer
 from sim.config import load_config
 from sim.simulation import run_config
-from tests.helpers import wait_for
+from tests.helpers import CHROMIUM, launch_chromium, wait_for
 
-CHROMIUM = "/usr/bin/chromium"
 playwright = pytest.importorskip("playwright.sync_api")
 pytestmark = [
     pytest.mark.browser,
@@ -30,11 +29,7 @@ TIMEOUT = 30_000  # ms
 @pytest.fixture(scope="module")
 def browser():
     with playwright.sync_playwright() as p:
-        chromium = p.chromium.launch(
-            executable_path=CHROMIUM,
-            headless=True,
-            args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
-        )
+        chromium = launch_chromium(p)
         yield chromium
         chromium.close()
 

@@ -25,7 +25,7 @@ from sim._params import gui_range_of, is_param, param, title_of, toggle_of
 from sim.algorithms import get_algorithm, known_algorithms
 from sim.config import Config, load_config, preset_names
 from sim.mission.config import MissionConfig
-from tests.helpers import wait_for
+from tests.helpers import CHROMIUM, launch_chromium, wait_for
 
 SNAKE = re.compile(r"\b[a-z]+_[a-z0-9_]+\b")
 SPEC = re.compile(r"spec\s*§", re.IGNORECASE)
@@ -252,7 +252,6 @@ def test_status_and_notifications_are_words(viewer):
 
 # ------------------------------------------------------------------------------ in a browser
 
-CHROMIUM = "/usr/bin/chromium"
 TIMEOUT = 30_000  # ms
 
 
@@ -262,16 +261,7 @@ def browser():
         pytest.skip("needs Debian's chromium")
     sync_api = pytest.importorskip("playwright.sync_api")
     with sync_api.sync_playwright() as p:
-        chromium = p.chromium.launch(
-            executable_path=CHROMIUM,
-            headless=True,
-            args=[
-                "--no-sandbox",
-                "--use-angle=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--disable-background-networking",
-            ],
-        )
+        chromium = launch_chromium(p)
         yield chromium
         chromium.close()
 
