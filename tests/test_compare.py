@@ -112,8 +112,9 @@ def test_the_viewer_draws_two_swarms_in_their_colours_and_plots_both(tmp_path):
         assert {tuple(c) for c in colours[:6]} == {ALGORITHM_COLOURS["vasarhelyi"][0]}
         assert {tuple(c) for c in colours[6:]} == {ALGORITHM_COLOURS["olfati_saber"][0]}
         _, first, second = side.charts[SIDE_BY_SIDE[0][0]].data
-        assert np.isfinite(first).all() and np.isfinite(second).all()
-        assert not np.array_equal(first, second)  # two swarms, two curves
+        defined = np.isfinite(first) & np.isfinite(second)  # order is undefined at rest (t = 0)
+        assert defined.sum() >= 3
+        assert not np.array_equal(first[defined], second[defined])  # two swarms, two curves
         assert side.algorithms == ("vasarhelyi", "olfati_saber")
         assert "two swarms of 6 drones" in viewer.gui.status.content
         session.reset(load_config(None, SMALL))
