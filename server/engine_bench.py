@@ -177,12 +177,19 @@ def bench_row(
     return row
 
 
+WARM_UP_SECONDS = 1.0
+"""Simulated seconds run before the timed runs: long enough to reach the neighbour finder's
+first candidate renewal, whose kernels numba loads on their first call (a tenth of a 1-s run
+at 1024 agents)."""
+
+
 def _warm_config(
     algorithm: str, dynamics: str, agents: int, duration: float, extra: dict | None = None
 ) -> Any:
     overrides = bench_config_overrides(algorithm, dynamics, agents, duration)
     config = load_config(None, {**overrides, **(extra or {})})
-    Simulation(config).step(2)  # warm-up: kernels compiled or loaded from cache
+    warm_up = Simulation(config)  # kernels compiled or loaded from numba's cache
+    warm_up.step(max(2, round(min(duration, WARM_UP_SECONDS) / config.sim.dt)))
     return config
 
 

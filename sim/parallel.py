@@ -12,12 +12,17 @@ every region: a 1024-agent step on two cores took 2.3 times as long as on one, a
 one 14 times. So a :class:`ThreadPolicy` per simulation chooses the threads of each step:
 
 - one thread below ``MIN_PARALLEL_AGENTS`` (every loop is one chunk there: nothing to share);
-- otherwise it starts on every core, or on one if other processes run on the cores
-  (:func:`other_processes_take_cores`, Linux's count of running tasks), times ``WINDOW``
-  steps, then a window on the other count, and keeps the faster (the other must be ``GAIN``
-  faster). It compares again now and then: ``RECHECK`` windows after a change, then after
-  ``FIRST_INTERVAL`` steps, twice as long after each comparison that keeps the choice, at
-  most ``MAX_INTERVAL``; at once when the steps become ``RISE`` times slower than when it
+- otherwise it starts on one thread, times ``WINDOW`` steps, then a window on every core
+  (unless other processes run on the cores at ``VETO_STEPS`` looks in a row:
+  :func:`other_processes_take_cores`, Linux's count of running tasks), and keeps the faster:
+  more threads on cores that look free win unless ``GAIN`` slower (the first steps of a run
+  often gain little from threads), any other change must be ``GAIN`` faster. Starting on
+  one thread bounds what a wrong look costs: had it started on every core beside a busy
+  one it missed, a 100-step run would have taken a fifth longer than on one thread; the
+  comparison that fails instead costs a few steps. It compares again now and then:
+  ``RECHECK`` windows after a change won by less than ``CLEAR_WIN`` (a lucky window?), then
+  after ``FIRST_INTERVAL`` steps, twice as long after each comparison that keeps the choice,
+  at most ``MAX_INTERVAL``; at once when the steps become ``RISE`` times slower than when it
   chose. A comparison stops as soon as its time passes the choice's (the slowest step aside,
   or one step alone), skips more threads while other processes run on the cores (but at the
   longest interval), and all of them cost at most ``BUDGET`` of the steps' time;
@@ -47,6 +52,7 @@ step four times slower on 2 cores). The metrics therefore call BLAS inside
 from __future__ import annotations
 
 import importlib
+import math
 import os
 import threading
 import time
@@ -94,6 +100,10 @@ VETO_STEPS = 3
 
 RECHECK = 4
 """Windows from a change of choice to the comparison that confirms it."""
+
+CLEAR_WIN = 0.2
+"""A count this much faster than the choice is no lucky window: no confirming comparison
+(a later slowdown still starts one, ``RISE``)."""
 
 KEPT_DECISIONS = 500
 """``ThreadPolicy.decisions`` keeps the last 500 to 1000."""
@@ -330,14 +340,13 @@ class ThreadPolicy:
 
     def _restart(self, top: int) -> None:
         """Start over with candidates 1 and ``top`` (and ``top - 1`` from 3 cores: a busy
-        core costs one thread, not all of them): on ``top`` threads, or on one if other
-        processes hold the cores now; a comparison after the first window."""
+        core costs one thread, not all of them): on one thread, a comparison after the
+        first window."""
         self._top = top
         self._candidates = sorted({1, top - 1, top} - {0})
         self._gaps.clear()
         self._last_end = None
-        start = 1 if top > 1 and self._taken(top - 1) else top  # other processes hold cores
-        self._choice = self._running = start
+        self._choice = self._running = 1
         self._recent: deque[float] = deque(maxlen=self._window)
         self._reference = 0.0  # mean step of the choice when it was made
         self._ref = 0.0  # mean step of the choice when the comparison started
@@ -383,27 +392,22 @@ class ThreadPolicy:
             self._decide(1)  # compare again later
         elif self._excess > self._budget * self._elapsed:
             return  # the comparisons have cost enough for now
-        elif self._cores_taken_for(self._next_probe()):
-            self._vetoes += 1
-            if self._vetoes >= VETO_STEPS:  # busy at each look: compare later
-                self._vetoes = 0
-                self._turn += 1
-                self._decide(self._choice)
         else:
-            self._vetoes = 0
-            self._start_probe()
+            probe = self._next_probe()
+            free = probe > self._choice and not self._taken(probe - self._choice)
+            if probe > self._choice and not free and self._interval < self._max:
+                self._vetoes += 1  # other processes run on the cores the probe needs
+                if self._vetoes >= VETO_STEPS:  # busy at each look: compare later
+                    self._vetoes = 0
+                    self._turn += 1
+                    self._decide(self._choice)
+                return
+            self._vetoes = 0  # (at the longest interval compare anyway, e.g. beside a
+            self._start_probe(probe, ties_win=free)  # process of lower priority)
 
     def _next_probe(self) -> int:
         others = [c for c in self._candidates if c != self._choice]
         return others[self._turn % len(others)]
-
-    def _cores_taken_for(self, probe: int) -> bool:
-        """Whether other processes run on the cores that ``probe`` threads would need (not
-        asked for fewer threads, nor when the interval is at its longest: now and then a
-        comparison is made anyway, e.g. beside a process of lower priority)."""
-        if probe <= self._choice or self._interval >= self._max:
-            return False
-        return self._taken(probe - self._choice)
 
     def _paced(self) -> bool:
         """Whether the recent steps waited between them ``PACED`` of the time or more (the
@@ -427,12 +431,15 @@ class ThreadPolicy:
         self._since_check = 0
         self._record(choice, {})
 
-    def _start_probe(self) -> None:
-        self._probe = self._next_probe()
+    def _start_probe(self, probe: int, *, ties_win: bool) -> None:
+        """Time a window on ``probe`` threads: it must be ``GAIN`` faster than the choice,
+        or with ``ties_win`` (more threads on cores that look free) not ``GAIN`` slower."""
+        self._probe = probe
         self._turn += 1
         self._ref = _trimmed_mean(self._recent)
-        # the probe's trimmed sum must stay below: GAIN faster than the choice
-        self._limit = self._ref * (self._window - 1) / (1.0 + GAIN)
+        # the probe's trimmed sum must stay below this
+        margin = 1.0 + GAIN if ties_win else 1.0 / (1.0 + GAIN)
+        self._limit = self._ref * (self._window - 1) * margin
         self._probe_times = []
         self._running = self._probe
         self._settle = SETTLE
@@ -462,7 +469,8 @@ class ThreadPolicy:
             self._choice = probe
             self._recent.clear()
             self._recent.extend(times)
-            self._interval = min(RECHECK * self._window, self._first)
+            clear = means.get(probe, math.inf) * (1.0 + CLEAR_WIN) <= self._ref
+            self._interval = self._first if clear else min(RECHECK * self._window, self._first)
             self._charging = False
             self._excess = self._excess_before
         else:

@@ -64,15 +64,23 @@ def one_core_busy(n: int, step: int) -> float:
     return {1: 1.0e-3, 2: 2.5e-3}[n]
 
 
-def test_a_quiet_machine_gets_both_threads_from_the_start():
+def test_a_quiet_machine_gets_both_threads_after_the_first_window():
     machine = Machine(quiet)
     policy = _policy(machine)
     counts = machine.run(policy, 2000)
-    assert counts[0] == 2
+    assert counts[0] == 1
+    assert counts.index(2) <= parallel.SETTLE + 1 + parallel.WINDOW + 1
     assert policy.choice == 2
     assert counts[-1] == 2
     assert machine.now < 1.02 * 2000 * quiet(2, 0)  # the start and comparisons on one thread
     assert all(choice == 2 for _, choice, _ in policy.decisions)
+
+
+def test_beside_a_busy_core_the_load_look_missed_a_short_run_loses_little():
+    machine = Machine(one_core_busy)  # cores_taken says free: only the timings tell
+    policy = _policy(machine)
+    machine.run(policy, 100)
+    assert machine.now < 1.10 * 100 * one_core_busy(1, 0)
 
 
 def test_with_the_cores_taken_at_the_start_one_thread_first_then_the_faster():
@@ -111,13 +119,30 @@ def test_comparisons_back_off_while_the_choice_stands():
     assert max(gaps) >= parallel.MAX_INTERVAL
 
 
-@pytest.mark.parametrize("start", [1, 2])
-def test_nearly_equal_times_keep_the_count(start):
-    machine = Machine(lambda n, step: 1.0e-3 if n == 1 else 0.98e-3)  # < GAIN faster
-    policy = _policy(machine, cores_taken=lambda extra: start == 1)
+@pytest.mark.parametrize("slower", [0.98, 1.03])
+def test_on_cores_that_look_free_more_threads_win_ties(slower):
+    machine = Machine(lambda n, step: 1.0e-3 if n == 1 else slower * 1.0e-3)  # < GAIN apart
+    policy = _policy(machine)
     machine.run(policy, 3000)
-    assert {choice for _, choice, _ in policy.decisions} <= {start}
-    assert policy.steps_at[start] > 0.97 * 3000
+    assert policy.choice == 2
+    assert policy.steps_at[2] > 0.97 * 3000
+
+
+def test_on_cores_that_look_taken_nearly_equal_times_keep_one_thread():
+    machine = Machine(lambda n, step: 1.0e-3 if n == 1 else 0.98e-3)  # < GAIN faster
+    policy = _policy(machine, cores_taken=lambda extra: True, max_interval=512)
+    machine.run(policy, 6000)  # comparisons at the longest interval: ties keep the choice
+    assert policy.steps_at[2] > 0  # it did compare
+    assert {choice for _, choice, _ in policy.decisions} == {1}
+
+
+def test_nearly_equal_times_keep_two_threads_once_chosen():
+    change = 1000  # two threads clearly faster until then, barely after
+    machine = Machine(lambda n, step: quiet(n, step) if step < change or n == 2 else 0.71e-3)
+    policy = _policy(machine)
+    machine.run(policy, 4000)
+    assert policy.choice == 2
+    assert {choice for step, choice, _ in policy.decisions if step > change} == {2}
 
 
 def test_a_busy_core_arriving_is_noticed_within_a_few_windows():
