@@ -268,6 +268,18 @@ class Range:
         return "a finite number"
 
 
+def _out_of_range(title: str, unit: str, accepted: Range, v: Any, current: Any) -> str | None:
+    """The refusal of ``v`` for the control ``title`` (None: accepted): out of ``accepted``
+    widened to hold the value in force ``current``."""
+    allowed = accepted.widened(current if isinstance(current, int | float) else None)
+    if v in allowed:
+        return None
+    was = f" It stays at {format_number(current, unit)}." if current is not None else ""
+    return (
+        f"{title}: {format_number(v, unit)} is out of range; it must be {allowed.text(unit)}.{was}"
+    )
+
+
 def _nice_step(span: float, integer: bool) -> float:
     if integer:
         return 1
@@ -467,26 +479,7 @@ class ControlSet:
         toggle = None
         if optional:
             toggle = gui.add_checkbox(toggle_of(model, name), value is not None, hint=hint)
-        number: viser.GuiInputHandle[Any]
-        if step is not None:
-            start = accepted.widened(shown)
-            number = gui.add_slider(
-                label,
-                min=_cast(start.low, integer),
-                max=_cast(start.high, integer),
-                step=step,
-                initial_value=_cast(shown, integer),
-                hint=hint,
-            )
-        else:
-            number = gui.add_number(
-                label,
-                _cast(shown, integer),
-                min=_cast(accepted.low, integer) if math.isfinite(accepted.low) else None,
-                max=_cast(accepted.high, integer) if math.isfinite(accepted.high) else None,
-                step=1 if integer else None,
-                hint=hint,
-            )
+        number = self._number_input(label, accepted, step, shown, integer, hint)
         slider = number if step is not None else None
 
         def fit(v: Any) -> None:
@@ -506,17 +499,7 @@ class ControlSet:
             number.value = _cast(v, integer)
 
         def refuse(v: Any, current: Any) -> str | None:
-            if v is None:
-                return None
-            in_force = current if isinstance(current, int | float) else None
-            allowed = accepted.widened(in_force)
-            if v in allowed:
-                return None
-            was = f" It stays at {format_number(current, unit)}." if current is not None else ""
-            return (
-                f"{title}: {format_number(v, unit)} is out of range; "
-                f"it must be {allowed.text(unit)}.{was}"
-            )
+            return None if v is None else _out_of_range(title, unit, accepted, v, current)
 
         def describe(v: Any) -> str:
             return format_number(v, unit)
@@ -550,6 +533,36 @@ class ControlSet:
 
         self._register(
             Control(key, live, read, show, [switch, number], title, refuse, describe, fit)
+        )
+
+    def _number_input(
+        self,
+        label: str,
+        accepted: Range,
+        step: float | None,
+        shown: float,
+        integer: bool,
+        hint: str,
+    ) -> viser.GuiInputHandle[Any]:
+        """A slider over ``accepted`` widened to hold ``shown`` (with a ``step``), else a
+        number box bounded by ``accepted``."""
+        if step is not None:
+            start = accepted.widened(shown)
+            return self._gui.add_slider(
+                label,
+                min=_cast(start.low, integer),
+                max=_cast(start.high, integer),
+                step=step,
+                initial_value=_cast(shown, integer),
+                hint=hint,
+            )
+        return self._gui.add_number(
+            label,
+            _cast(shown, integer),
+            min=_cast(accepted.low, integer) if math.isfinite(accepted.low) else None,
+            max=_cast(accepted.high, integer) if math.isfinite(accepted.high) else None,
+            step=1 if integer else None,
+            hint=hint,
         )
 
     def add_derived(
