@@ -195,6 +195,30 @@ def plot_analysis(record: RunRecord, out_dir: Path) -> list[Path]:
     return paths
 
 
+def overlay_run(
+    record: RunRecord,
+    colour: str,
+    label: str,
+    ax_traj: Any,
+    ax_dist: Any,
+    ax_speed: Any,
+    ax_order: Any,
+) -> None:
+    """Draw one run of a comparison in ``colour``: its top view, the bands of its neighbour
+    distances and speeds, its order (solid) and connectivity (dashed) over time."""
+    _top_view(ax_traj, record, colour, label=label, alpha=0.6)
+    _band(ax_dist, record, "dist_nbr", colour, label)
+    _band(ax_speed, record, "speed", colour, label)
+    ax_order.plot(record.time, record.series["order"], color=colour, label=f"{label} order")
+    ax_order.plot(
+        record.time,
+        record.series["connectivity"],
+        color=colour,
+        ls="--",
+        label=f"{label} connectivity",
+    )
+
+
 def plot_comparison(first: RunRecord, second: RunRecord, path: Path) -> Path:
     """The paper's Fig. 7 for two runs: (a) trajectories, (b) inter-agent distances,
     (c) speeds, (d) order and connectivity, (e) a zoom on the obstacle crossing."""
@@ -210,18 +234,8 @@ def plot_comparison(first: RunRecord, second: RunRecord, path: Path) -> Path:
     ref = references(validate_config(first.config))
     for record in (first, second):
         colour, label = _colour(record), _label(record)
-        _top_view(ax_traj, record, colour, label=label, alpha=0.6)
+        overlay_run(record, colour, label, ax_traj, ax_dist, ax_speed, ax_order)
         _top_view(ax_zoom, record, colour, alpha=0.6)
-        _band(ax_dist, record, "dist_nbr", colour, label)
-        _band(ax_speed, record, "speed", colour, label)
-        ax_order.plot(record.time, record.series["order"], color=colour, label=f"{label} order")
-        ax_order.plot(
-            record.time,
-            record.series["connectivity"],
-            color=colour,
-            ls="--",
-            label=f"{label} connectivity",
-        )
     _line(ax_dist, ref["d_ref"], "d_ref", "--")
     _line(ax_dist, ref["collision_distance"], "2 r_coll", "-.")
     _line(ax_dist, ref["r"], "r", ":")

@@ -67,8 +67,20 @@ CHROMIUM_ARGS = [
     "--disable-background-networking",
 ]
 """Software WebGL, and nothing sent beyond the loopback range by the browser itself."""
+PAGE_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+"""For pages without WebGL (the dashboard): no GPU, nothing sent beyond the loopback range."""
 
 
-def launch_chromium(playwright: Any) -> Any:
-    """A headless Debian Chromium of ``playwright`` (a sync_playwright() context)."""
-    return playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+def launch_chromium(playwright: Any, *, webgl: bool = True) -> Any:
+    """A headless Debian Chromium of ``playwright`` (a sync_playwright() context), with
+    software WebGL (the viewer) or without a GPU at all (``webgl=False``: the dashboard)."""
+    args = CHROMIUM_ARGS if webgl else PAGE_ARGS
+    return playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=args)

@@ -20,6 +20,7 @@ from server.studies.manager import StudyManager
 from server.studies.spec import TuneSpec
 from server.studies.tune import run_tune
 from sim.config import load_config
+from tests.helpers import CHROMIUM, launch_chromium
 from tests.study_helpers import TINY, InlineExecutor, tune_data
 
 TOKEN = "presenter-token"
@@ -225,19 +226,6 @@ def test_only_the_presenter_may_use_studies(tmp_path):
         assert client.post("/api/studies/nope/best-run", headers=presenter).status_code == 404
 
 
-CHROMIUM = "/usr/bin/chromium"
-BROWSER_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
-
-
 @pytest.fixture
 def dashboard_url(tmp_path):
     with socket.socket() as sock:
@@ -269,7 +257,7 @@ def test_the_dashboard_starts_a_study_and_shows_it_live(dashboard_url, tmp_path)
     dashboard_url, live, viewer = dashboard_url
     spec = tune_data(trials=6, batch=3, title="Dashboard study")
     with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=BROWSER_ARGS)
+        browser = launch_chromium(playwright, webgl=False)
         page = browser.new_page(viewport={"width": 1300, "height": 1100})
         page.goto(f"{dashboard_url}#/studies")
         page.fill("#study-launch textarea", json.dumps({**spec, "trials": 0}))

@@ -12,18 +12,7 @@ import uvicorn
 
 from server.api import create_app
 from server.settings import Settings
-
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+from tests.helpers import CHROMIUM, launch_chromium
 
 pytestmark = pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs chromium")
 
@@ -51,7 +40,7 @@ def page():
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        browser = launch_chromium(playwright, webgl=False)
         context = browser.new_page()
         yield context
         browser.close()

@@ -7,6 +7,7 @@ import pytest
 from server.cli import main
 from server.export import write_run_folder
 from server.figures import analysis_data, plot_analysis, plot_comparison
+from server.studies.report import plot_tuned
 from sim import ConfigError, Simulation, load_config
 
 
@@ -45,6 +46,11 @@ def test_analysis_data_is_json_with_references(records):
 
 def test_comparison_figure(records, tmp_path):
     path = plot_comparison(records["olfati_saber"], records["vasarhelyi"], tmp_path / "f7.png")
+    assert is_png(path)
+
+
+def test_tuning_report_figure(records, tmp_path):
+    path = plot_tuned(records["vasarhelyi"], records["vasarhelyi"], tmp_path / "tuned.png")
     assert is_png(path)
 
 

@@ -78,7 +78,7 @@ def full_run(spec: TuneSpec, params: dict[str, Any]) -> RunRecord:
 def plot_tuned(default: RunRecord, tuned: RunRecord, path: Path) -> Path:
     """Fig. 7's panels for the default and the tuned swarm: trajectories, inter-agent
     distances, speeds, order and connectivity."""
-    from server.figures import _band, _line, _pyplot, _top_view
+    from server.figures import _line, _pyplot, overlay_run
 
     plt = _pyplot()
     fig = plt.figure(figsize=(13, 8.5))
@@ -87,17 +87,7 @@ def plot_tuned(default: RunRecord, tuned: RunRecord, path: Path) -> Path:
     ax_dist, ax_speed = fig.add_subplot(grid[0, 1:]), fig.add_subplot(grid[1, 1:])
     ax_order = fig.add_subplot(grid[2, 1:])
     for record, colour, label in ((default, DEFAULT, "default"), (tuned, TUNED, "tuned")):
-        _top_view(ax_traj, record, colour, label=label, alpha=0.6)
-        _band(ax_dist, record, "dist_nbr", colour, label)
-        _band(ax_speed, record, "speed", colour, label)
-        ax_order.plot(record.time, record.series["order"], color=colour, label=f"{label} order")
-        ax_order.plot(
-            record.time,
-            record.series["connectivity"],
-            color=colour,
-            ls="--",
-            label=f"{label} connectivity",
-        )
+        overlay_run(record, colour, label, ax_traj, ax_dist, ax_speed, ax_order)
     swarm = default.config["swarm"]
     _line(ax_dist, 2 * swarm["r_coll"], "2 r_coll", "-.")
     _line(ax_speed, swarm["v_ref"], "v_ref", "--")
