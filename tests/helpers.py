@@ -84,3 +84,13 @@ def launch_chromium(playwright: Any, *, webgl: bool = True) -> Any:
     software WebGL (the viewer) or without a GPU at all (``webgl=False``: the dashboard)."""
     args = CHROMIUM_ARGS if webgl else PAGE_ARGS
     return playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=args)
+
+
+def open_viewer_page(browser: Any, url: str, *, width: int = 1280, height: int = 800) -> Any:
+    """A page of ``browser`` on the viewer at ``url``, once its panel shows (the Pause
+    button), in front (headless: frames, and so click checks, run in front only)."""
+    page = browser.new_page(viewport={"width": width, "height": height})
+    page.goto(url)
+    page.get_by_role("button", name="Pause").wait_for(timeout=60_000)
+    page.bring_to_front()
+    return page

@@ -11,7 +11,7 @@ import viser
 from server.live import LiveSession
 from server.viewer.lessons import CLASSROOM, LessonPicker, lessons
 from sim.config import ConfigError, load_config, preset_names
-from tests.helpers import CHROMIUM, launch_chromium, wait_for
+from tests.helpers import CHROMIUM, launch_chromium, open_viewer_page, wait_for
 
 SNAKE = re.compile(r"\b[a-z]+_[a-z0-9_]+\b")
 
@@ -76,10 +76,7 @@ def test_a_lesson_starts_from_the_presenters_panel(viewer):
     with sync_api.sync_playwright() as p:
         chromium = launch_chromium(p)
         try:
-            page = chromium.new_page(viewport={"width": 1280, "height": 800})
-            page.goto(viewer.url)
-            page.get_by_role("button", name="Pause").wait_for(timeout=30_000)
-            page.bring_to_front()  # headless: frames, and so click checks, run in front
+            page = open_viewer_page(chromium, viewer.url)
             page.get_by_text("Lessons", exact=True).click(timeout=30_000)  # collapsed at first
             page.get_by_role("combobox", name="Lesson", exact=True).click(timeout=30_000)
             page.get_by_role("option", name="Lesson: obstacles").click(timeout=30_000)

@@ -33,7 +33,7 @@ from server.viewer.tuning_panel import (
     write_base,
 )
 from sim.config import load_config, preset_names, read_preset, validate_config
-from tests.helpers import CHROMIUM, launch_chromium, wait_for
+from tests.helpers import CHROMIUM, launch_chromium, open_viewer_page, wait_for
 from tests.study_helpers import InlineExecutor
 
 SNAKE = re.compile(r"\b[a-z]+_[a-z0-9_]+\b")
@@ -360,10 +360,7 @@ def test_a_tuning_starts_from_the_presenters_panel_and_replaces_the_swarm(viewer
     with sync_api.sync_playwright() as p:
         chromium = launch_chromium(p)
         try:
-            page = chromium.new_page(viewport={"width": 1280, "height": 800})
-            page.goto(viewer.url)
-            page.get_by_role("button", name="Pause").wait_for(timeout=30_000)
-            page.bring_to_front()  # headless: frames, and so click checks, run in front
+            page = open_viewer_page(chromium, viewer.url)
             page.get_by_text("Tune the swarm", exact=True).click(timeout=30_000)
             page.get_by_text("Score: mean speed", exact=False).wait_for(timeout=30_000)
             page.get_by_role("button", name="Start tuning").click(timeout=30_000)

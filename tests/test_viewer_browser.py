@@ -16,7 +16,7 @@ from server.live import LiveSession
 from server.viewer import Viewer
 from sim.config import load_config
 from sim.simulation import run_config
-from tests.helpers import CHROMIUM, launch_chromium, wait_for
+from tests.helpers import CHROMIUM, launch_chromium, open_viewer_page, wait_for
 
 playwright = pytest.importorskip("playwright.sync_api")
 pytestmark = [
@@ -43,9 +43,7 @@ def page_and_viewer(browser):
     session.start()
     viewer = Viewer(session, port=0)
     viewer.start()
-    page = browser.new_page(viewport={"width": 1000, "height": 700})
-    page.goto(viewer.url)
-    page.get_by_role("button", name="Pause").wait_for(timeout=TIMEOUT)
+    page = open_viewer_page(browser, viewer.url, width=1000, height=700)
     yield page, viewer
     page.close()
     viewer.stop()

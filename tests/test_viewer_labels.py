@@ -25,7 +25,7 @@ from sim._params import gui_range_of, is_param, param, title_of, toggle_of
 from sim.algorithms import get_algorithm, known_algorithms
 from sim.config import Config, load_config, preset_names
 from sim.mission.config import MissionConfig
-from tests.helpers import CHROMIUM, launch_chromium, wait_for
+from tests.helpers import CHROMIUM, launch_chromium, open_viewer_page, wait_for
 
 SNAKE = re.compile(r"\b[a-z]+_[a-z0-9_]+\b")
 SPEC = re.compile(r"spec\s*§", re.IGNORECASE)
@@ -268,9 +268,7 @@ def browser():
 
 @pytest.fixture
 def page(browser, viewer):
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
-    page.goto(viewer.url)
-    page.get_by_role("button", name="Pause").wait_for(timeout=TIMEOUT)
+    page = open_viewer_page(browser, viewer.url)
     yield page
     page.close()
 
