@@ -37,10 +37,6 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar, cast
 
-import numpy as np
-import numpy.typing as npt
-
-import sim
 from sim.config import Config, ConfigError, apply_overrides, validate_config
 from sim.record import RunRecord
 from sim.simulation import Simulation, SimulationDiverged, Snapshot
@@ -507,7 +503,7 @@ class LiveSession:
         second = self._second
         self._state = LiveState(
             snapshot=dataclasses.replace(self._sim.snapshot(), config=self._config),
-            record=samples_so_far(self._sim, self._config_data, status=status),
+            record=self._sim.record(status=status, copy=False, config=self._config_data),
             playing=self._playing,
             speed=self._speed,
             rtf=self._rtf,
@@ -517,7 +513,7 @@ class LiveSession:
             second=None if second is None else second.snapshot(),
             second_record=None
             if second is None
-            else samples_so_far(second, self._second_data or {}, status=status),
+            else second.record(status=status, copy=False, config=self._second_data or {}),
         )
 
     def _emit(self, message: str) -> None:
@@ -544,34 +540,3 @@ def second_simulation(config: Config) -> Simulation | None:
 
 def _json_of(simulation: Simulation | None) -> dict[str, Any] | None:
     return None if simulation is None else simulation.config.model_dump(mode="json")
-
-
-def samples_so_far(simulation: Simulation, config: dict[str, Any], *, status: str) -> RunRecord:
-    """The samples ``simulation`` took, as read-only views of its record arrays (no copy).
-
-    A sample row is written once and never again (a reset allocates new arrays), so the views
-    stay true while the simulation goes on. ``config`` is the JSON form of the configuration
-    to record (the one in force, live changes included).
-
-    Reads ``Simulation``'s recorder arrays directly: ``Simulation.record()`` copies them,
-    trajectories included, which is too slow to do at every publication.
-    """
-    k = simulation._n_samples
-    rows = min(k, len(simulation._rec_pos))
-    return RunRecord(
-        config=config,
-        time=_read_only(simulation._rec_time[:k]),
-        series={name: _read_only(values[:k]) for name, values in simulation._rec_series.items()},
-        pos=_read_only(simulation._rec_pos[:rows]),
-        vel=_read_only(simulation._rec_vel[:rows]),
-        colours=np.asarray(simulation.colours, dtype=np.int64),
-        totals=dict(simulation.totals),
-        status=status,
-        steps=simulation.state.step,
-        version=sim.__version__,
-    )
-
-
-def _read_only(view: npt.NDArray[Any]) -> npt.NDArray[Any]:
-    view.flags.writeable = False
-    return view

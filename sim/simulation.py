@@ -353,15 +353,31 @@ class Simulation:
             perceived=self._realism.perception(),
         )
 
-    def record(self, *, status: str = "done", wall_seconds: float = 0.0) -> RunRecord:
-        """The samples taken so far as a :class:`RunRecord` (arrays are copies)."""
+    def record(
+        self,
+        *,
+        status: str = "done",
+        wall_seconds: float = 0.0,
+        copy: bool = True,
+        config: dict[str, Any] | None = None,
+    ) -> RunRecord:
+        """The samples taken so far as a :class:`RunRecord`, of ``config`` (JSON; default: this
+        simulation's configuration).
+
+        Its arrays are copies, or with ``copy=False`` read-only views of the recorder's own
+        arrays, cheap enough to take at every frame of a live session: a sample row is
+        written once and never again, and a reset allocates new arrays, so the views stay
+        true while the simulation goes on.
+        """
         k = self._n_samples
+        rows = min(k, len(self._rec_pos))
+        take = np.copy if copy else _read_only
         return RunRecord(
-            config=self.config.model_dump(mode="json"),
-            time=self._rec_time[:k].copy(),
-            series={name: values[:k].copy() for name, values in self._rec_series.items()},
-            pos=self._rec_pos[: min(k, len(self._rec_pos))].copy(),
-            vel=self._rec_vel[: min(k, len(self._rec_vel))].copy(),
+            config=self.config.model_dump(mode="json") if config is None else config,
+            time=take(self._rec_time[:k]),
+            series={name: take(values[:k]) for name, values in self._rec_series.items()},
+            pos=take(self._rec_pos[:rows]),
+            vel=take(self._rec_vel[:rows]),
             colours=np.asarray(self.colours, dtype=np.int64),
             totals=dict(self.totals),
             status=status,
@@ -422,3 +438,8 @@ def run_config(config: Config | Mapping[str, Any], **kwargs: Any) -> RunRecord:
     if not isinstance(config, Config):
         config = validate_config(config)
     return Simulation(config).run(**kwargs)
+
+
+def _read_only(view: npt.NDArray[Any]) -> npt.NDArray[Any]:
+    view.flags.writeable = False
+    return view

@@ -230,3 +230,16 @@ def test_part_times_are_off_unless_asked():
     np.testing.assert_array_equal(timed.state.pos, plain.state.pos)  # timing changes nothing
     timed.reset()
     assert set(timed.step_part_seconds().values()) == {0.0}
+
+
+def test_a_record_without_copies_is_read_only_views_equal_to_the_copies():
+    simulation = Simulation(load_config("paper_vasarhelyi", {"sim.end_time": 1}))
+    simulation.step(30)
+    views, copies = simulation.record(copy=False, config={"live": True}), simulation.record()
+    assert views.config == {"live": True} and copies.config["swarm"]["nb_agents"] == 25
+    for view, copy in ((views.pos, copies.pos), (views.time, copies.time)):
+        assert np.array_equal(view, copy, equal_nan=True) and len(view) > 1
+        assert not view.flags.writeable and copy.flags.writeable
+        assert not np.shares_memory(view, copy)
+    simulation.step(30)  # rows written later do not change the views taken before
+    assert np.array_equal(views.pos, copies.pos)
