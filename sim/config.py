@@ -252,6 +252,11 @@ Cylinder = tuple[float, float, float]
 Sphere = tuple[float, float, float, float]
 
 
+MAX_FOREST_TRUNKS = 4_000
+"""Most trunks a random forest may need (about 10 s to plant on 2 cores; every step checks
+each drone against every trunk)."""
+
+
 class MapParams(FrozenModel):
     """Obstacles and arena (spec §8). Cylinders are vertical and infinitely tall."""
 
@@ -336,10 +341,24 @@ class MapParams(FrozenModel):
         unit="m",
     )
 
+    def forest_trunks(self) -> float:
+        """Trunks a random forest of these parameters holds, about: the covered area over
+        a trunk's mean area (radii uniform between radius_min and radius_max)."""
+        low, high = self.radius_min, self.radius_max
+        mean_square = (low * low + low * high + high * high) / 3.0
+        return self.density * self.width * self.width / (math.pi * mean_square)
+
     @model_validator(mode="after")
     def _consistent(self) -> MapParams:
         if self.radius_min > self.radius_max:
             raise ValueError("radius_min must not exceed radius_max")
+        if self.generator == "random_forest" and self.forest_trunks() > MAX_FOREST_TRUNKS:
+            raise ValueError(
+                f"a random forest of about {self.forest_trunks():,.0f} trunks (density "
+                f"{self.density:g}, width {self.width:g} m, radius_min {self.radius_min:g} m, "
+                f"radius_max {self.radius_max:g} m); the most is {MAX_FOREST_TRUNKS:,}: raise "
+                "radius_min and radius_max, or lower density or width"
+            )
         for low, high in self.arena:
             if not low < high:
                 raise ValueError("arena bounds must satisfy low < high on every axis")

@@ -195,3 +195,16 @@ def test_random_forest_in_a_square_too_small_for_any_trunk() -> None:
     with pytest.warns(RuntimeWarning):
         cyl = random_forest(5.0, 0.1, 3.0, 4.0, 0.0, np.random.default_rng(0))
     assert cyl.shape == (0, 3)
+
+
+def test_a_forest_of_too_many_trunks_is_refused_naming_its_parameters() -> None:
+    from sim import ConfigError, load_config
+
+    tiny = {"map.generator": "random_forest", "map.radius_min": 0.1, "map.radius_max": 0.2}
+    with pytest.raises(ConfigError, match=r"map: a random forest of about 208,7\d\d trunks"):
+        load_config("paper_vasarhelyi", tiny)
+    assert MapParams(generator="random_forest").forest_trunks() == pytest.approx(
+        0.17 * 300**2 / (math.pi * (9 + 30 + 100) / 3)
+    )
+    # the same radii are fine for the other generators, which plant no forest
+    assert load_config("paper_vasarhelyi", {**tiny, "map.generator": "shifted_grid"})
