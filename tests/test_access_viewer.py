@@ -2,6 +2,7 @@
 servers behind it, and what a presenter's and an audience's browser see and can do."""
 
 import asyncio
+import contextlib
 import shutil
 import urllib.error
 import urllib.request
@@ -13,7 +14,7 @@ from websockets.asyncio.client import connect
 
 from server.access import AccessPolicy
 from server.live import LiveSession
-from server.viewer import Viewer
+from server.viewer import Viewer, gate
 from sim.config import load_config
 from tests.helpers import CHROMIUM, launch_chromium, wait_for
 
@@ -115,15 +116,16 @@ CAMERA = client_message(  # viser counts a client as connected from its first ca
 
 
 async def _send_as(url, headers, message, done):
-    """Connect, report a camera, send ``message``, and stay until ``done()`` or 5 s pass."""
+    """Connect, report a camera, send ``message``, and stay, reading as a browser does, until
+    ``done()`` or 5 s pass (frames left unread would hold the client's own close 10 s)."""
     async with connect(url, subprotocols=[PROTOCOL], additional_headers=headers) as socket:
         await asyncio.wait_for(socket.recv(), 20)  # admitted and served
         await socket.send(CAMERA)
         await socket.send(message)
-        for _ in range(100):
-            if done():
-                return
-            await asyncio.sleep(0.05)
+        end = asyncio.get_running_loop().time() + 5.0
+        while not done() and asyncio.get_running_loop().time() < end:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(socket.recv(), 0.05)
 
 
 def test_a_forged_control_message_from_the_audience_has_no_effect(guarded):
@@ -141,6 +143,45 @@ def test_a_forged_control_message_from_the_audience_has_no_effect(guarded):
     presenter = {"Origin": guarded.url, "Cookie": f"swarmlab_token={TOKEN}"}
     asyncio.run(_send_as(ws_url(guarded), presenter, forged(before + 1.0), changed))
     assert wait_for(lambda: session.config.swarm.v_ref == before + 1.0)  # the same, as presenter
+
+
+async def _leave_unread(url, headers, arrived, released):
+    """Connect, report a camera, run ``arrived()`` (in a thread), then send a close frame and
+    read nothing more, so the TCP connection stays (a browser that left the network): whether
+    ``released()`` turned true within 5 s, while websockets' close timeouts are 10 s."""
+    async with connect(
+        url, subprotocols=[PROTOCOL], additional_headers=headers, close_timeout=None
+    ) as socket:
+        await asyncio.wait_for(socket.recv(), 20)
+        await socket.send(CAMERA)
+        await asyncio.to_thread(arrived)
+        socket.transport.pause_reading()  # the gate's answer to the close is never read
+        closing = asyncio.create_task(socket.close(1001))
+        try:
+            return await asyncio.to_thread(wait_for, released, 5.0)
+        finally:
+            socket.transport.abort()
+            await closing
+
+
+def test_a_browser_that_leaves_frees_its_viser_client_and_sandbox_at_its_close_frame(
+    guarded, monkeypatch
+):
+    monkeypatch.setattr(gate, "UPSTREAM_CLOSE_TIMEOUT", 60.0)  # no timeout of the gate helps
+    audience = guarded.audience.server
+    guarded.classroom.sandbox_switch.value = True
+
+    def open_sandbox():
+        assert wait_for(lambda: len(audience.get_clients()) == 1)
+        (client,) = audience.get_clients().values()
+        guarded.open_sandbox(client)
+        assert guarded.sandboxes.get(client.client_id) is not None
+
+    def released():
+        return not audience.get_clients() and not guarded.sandboxes.sandboxes()
+
+    headers = {"Origin": guarded.url, "Cookie": f"swarmlab_join={CODE}"}
+    assert asyncio.run(_leave_unread(ws_url(guarded), headers, open_sandbox, released))
 
 
 def test_an_exposed_viewer_needs_a_policy():

@@ -16,6 +16,7 @@ The gate runs its own asyncio loop in a daemon thread (``start``/``stop``).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import gzip
 import hmac
 import http
@@ -28,7 +29,7 @@ from urllib.parse import parse_qsl, urlsplit
 
 import viser
 import websockets
-from websockets.asyncio.client import connect
+from websockets.asyncio.client import ClientConnection, connect
 from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.datastructures import Headers
 from websockets.http11 import Request, Response
@@ -129,6 +130,7 @@ class ViewerGate:
             self._relay,
             self._host,
             self._port,
+            create_connection=BrowserConnection,
             process_request=self._check,
             select_subprotocol=_viser_subprotocol,
             max_size=MAX_MESSAGE_BYTES,
@@ -200,7 +202,8 @@ class ViewerGate:
     # ---------------------------------------------------------------- the relay
 
     async def _relay(self, client: ServerConnection) -> None:
-        """Pipe an admitted browser to the viser server of its role until either side closes."""
+        """Pipe an admitted browser to the viser server of its role until either side closes
+        or the browser sends its close frame."""
         role = self.decide(client.request).role if client.request is not None else None
         if role is None:  # the credentials were checked in _check; a race with a new token
             await client.close(1008, "refused")
@@ -217,19 +220,71 @@ class ViewerGate:
                 ping_interval=None,
                 close_timeout=UPSTREAM_CLOSE_TIMEOUT,
             ) as upstream:
-                pumps = [
-                    asyncio.create_task(_pump(client, upstream)),
-                    asyncio.create_task(_pump(upstream, client)),
-                ]
-                await asyncio.wait(pumps, return_when=asyncio.FIRST_COMPLETED)
-                for pump in pumps:
-                    pump.cancel()
+                await _pipe(client, upstream)
                 code = upstream.close_code or client.close_code or 1000
                 reason = upstream.close_reason or ""
+                await _close_discarding(upstream)
         except (OSError, websockets.exceptions.WebSocketException) as err:
             log.warning("viewer relay failed: %s", err)
             code, reason = 1011, "viewer unavailable"
         await client.close(code if code not in (1005, 1006) else 1000, reason)
+
+
+class BrowserConnection(ServerConnection):
+    """A browser's websocket to the gate that tells when the browser sent its close frame.
+
+    websockets ends ``recv()`` only once the TCP connection is gone, which a browser that
+    stopped reading (or left the network) delays by the gate's close timeout (websockets'
+    default, 10 s) or more; the relay lets viser's client go at the close frame instead.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.close_received = asyncio.Event()
+        """Set once the browser's close frame arrived (nothing else can follow it)."""
+
+    def data_received(self, data: bytes) -> None:
+        super().data_received(data)
+        if self.protocol.close_rcvd is not None:
+            self.close_received.set()
+
+
+async def _pipe(client: ServerConnection, upstream: ClientConnection) -> None:
+    """Relay both ways until either side closes or ``client`` sends its close frame."""
+    tasks = [
+        asyncio.create_task(_pump(client, upstream)),
+        asyncio.create_task(_pump(upstream, client)),
+    ]
+    if isinstance(client, BrowserConnection):
+        tasks.append(asyncio.create_task(client.close_received.wait()))
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in tasks:
+            task.cancel()
+        # awaited, so that no pump still reads ``upstream`` when _close_discarding does
+        for result in await asyncio.gather(*tasks, return_exceptions=True):
+            if isinstance(result, Exception):
+                log.warning("viewer relay: %r", result)
+
+
+async def _close_discarding(upstream: ClientConnection) -> None:
+    """Close ``upstream``, dropping what viser still sends meanwhile: frames left unread (the
+    browser was slower than viser) pause reading, which would hide viser's answer to the close
+    until :data:`UPSTREAM_CLOSE_TIMEOUT`, and viser lets its client go only once it is read."""
+    drain = asyncio.create_task(_discard(upstream))
+    try:
+        await upstream.close()
+    finally:
+        drain.cancel()  # the connection is closed (or its close failed): nothing left to read
+        await asyncio.gather(drain, return_exceptions=True)
+
+
+async def _discard(source: ClientConnection) -> None:
+    """Read and drop every message of ``source`` until it closes."""
+    with contextlib.suppress(websockets.exceptions.ConnectionClosed):
+        async for _ in source:
+            pass
 
 
 def admit_gate_only(server: viser.ViserServer, secret: str) -> None:
