@@ -346,7 +346,8 @@ class MapParams(FrozenModel):
         a trunk's mean area (radii uniform between radius_min and radius_max)."""
         low, high = self.radius_min, self.radius_max
         mean_square = (low * low + low * high + high * high) / 3.0
-        return self.density * self.width * self.width / (math.pi * mean_square)
+        area = self.density * self.width * self.width
+        return area / (math.pi * mean_square) if mean_square > 0 else math.inf
 
     @model_validator(mode="after")
     def _consistent(self) -> MapParams:
