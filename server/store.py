@@ -9,16 +9,22 @@ Tables (schema version in ``PRAGMA user_version``; ``MIGRATIONS[k]`` upgrades k 
 - ``trajectories``: positions, velocities and colours, one compressed npz blob laid out as
   ``trajectory.npz`` of ``swarmlab run --out`` (the same arrays; only the zip's timestamps
   differ), so an export streams it as it is (:meth:`RunStore.open_trajectory_file`).
+- ``results_size``: one row, the total size of the ``series`` and ``trajectories`` blobs
+  [bytes], kept by triggers on those tables, so in the transaction of every insert, update
+  and delete (the cascade of a deleted run included), whichever process writes. A blob is
+  replaced by an update (an upsert): ``INSERT OR REPLACE`` would delete the old row without
+  firing the delete trigger (SQLite fires it only with ``recursive_triggers``).
 
-Each thread gets its own connection, so readers never wait for the writer (WAL). Listing uses
-indexes on creation time, status, algorithm and preset, with limit/offset pagination.
+Each thread gets its own connection, so readers never wait for the writer (WAL); see
+:class:`RunStore` for their lifetime. Listing uses indexes on creation time, status, algorithm
+and preset, with limit/offset pagination.
 
 Large trajectories are read without loading them whole: a blob is opened as a file
 (``sqlite3.Connection.blobopen``) and :class:`StoredTrajectory` decompresses its frames as a
 stream, keeping only the frames asked for.
 
 Quota: with ``max_bytes``, a result that would take the series and trajectory blobs past it is
-refused with :class:`StoreFull`.
+refused with :class:`StoreFull`; the check reads ``results_size``, not the blobs.
 """
 
 from __future__ import annotations
@@ -30,8 +36,10 @@ import sqlite3
 import threading
 import time
 import uuid
+import weakref
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -47,6 +55,24 @@ STATUSES = ("queued", "running", "done", "failed", "cancelled", "interrupted")
 """Every status a run can have; the last four are final."""
 
 FINAL_STATUSES = frozenset(("done", "failed", "cancelled", "interrupted"))
+
+RESULT_TABLES = ("series", "trajectories")
+"""The tables of result blobs, counted by ``results_size`` and the quota."""
+
+
+def _size_triggers(table: str) -> str:
+    """Triggers adding each change of ``table``'s blob sizes to ``results_size``."""
+    changes = {
+        "INSERT": "+ length(NEW.data)",
+        "UPDATE OF data": "+ length(NEW.data) - length(OLD.data)",
+        "DELETE": "- length(OLD.data)",
+    }
+    return "".join(
+        f"CREATE TRIGGER {table}_size_{event.split()[0].lower()} AFTER {event} ON {table}\n"
+        f"BEGIN UPDATE results_size SET bytes = bytes {change}; END;\n"
+        for event, change in changes.items()
+    )
+
 
 MIGRATIONS: tuple[str, ...] = (
     """
@@ -88,6 +114,17 @@ MIGRATIONS: tuple[str, ...] = (
         data BLOB NOT NULL
     );
     """,
+    # the blobs' total, computed once from what a version-1 file holds, then kept by triggers
+    """
+    CREATE TABLE results_size (
+        id INTEGER PRIMARY KEY CHECK (id = 1),
+        bytes INTEGER NOT NULL
+    );
+    INSERT INTO results_size (id, bytes) VALUES (1,
+        (SELECT COALESCE(SUM(length(data)), 0) FROM series)
+        + (SELECT COALESCE(SUM(length(data)), 0) FROM trajectories));
+    """
+    + "".join(_size_triggers(table) for table in RESULT_TABLES),
 )
 """Schema scripts; the database's ``user_version`` counts those already applied."""
 
@@ -191,13 +228,16 @@ class BlobFile(io.RawIOBase):
     """One stored blob as a read-only, seekable file, on a connection of its own holding a read
     snapshot (WAL): the blob stays readable while other threads write or delete the run.
 
-    Closing the file closes the connection. It may be read from any thread, one at a time.
+    Closing the file closes the connection. It may be read from any thread, one at a time; the
+    store may close it from another (:meth:`RunStore.close`), and a read after that is a
+    ValueError.
     """
 
     def __init__(self, conn: sqlite3.Connection, blob: sqlite3.Blob) -> None:
         super().__init__()
         self._conn = conn
         self._blob = blob
+        self._lock = threading.Lock()  # closing a blob while it is read is a use after free
         self.size = len(blob)
         """Length of the blob [bytes]."""
 
@@ -208,22 +248,34 @@ class BlobFile(io.RawIOBase):
         return True
 
     def readinto(self, buffer: Any) -> int:
-        data = self._blob.read(len(buffer))
+        with self._open_blob() as blob:
+            data = blob.read(len(buffer))
         buffer[: len(data)] = data
         return len(data)
 
     def seek(self, offset: int, whence: int = io.SEEK_SET) -> int:
-        self._blob.seek(offset, whence)
-        return self._blob.tell()
+        with self._open_blob() as blob:
+            blob.seek(offset, whence)
+            return blob.tell()
 
     def tell(self) -> int:
-        return self._blob.tell()
+        with self._open_blob() as blob:
+            return blob.tell()
 
     def close(self) -> None:
-        if not self.closed:
-            self._blob.close()
-            self._conn.close()
-        super().close()
+        with self._lock:
+            if not self.closed:
+                self._blob.close()
+                self._conn.close()
+            super().close()
+
+    @contextmanager
+    def _open_blob(self) -> Iterator[sqlite3.Blob]:
+        """The blob, held against a close from another thread; ValueError once closed."""
+        with self._lock:
+            if self.closed:
+                raise ValueError("I/O operation on a closed blob file")
+            yield self._blob
 
 
 class StoredTrajectory:
@@ -284,8 +336,31 @@ class StoredTrajectory:
         self.close()
 
 
+class _ThreadConnection:
+    """One thread's connection, closed by whichever comes first: :meth:`close`, or the holder
+    being collected (its thread ended, dropping its thread-local data, or the store went)."""
+
+    __slots__ = ("__weakref__", "close", "conn")
+
+    def __init__(self, conn: sqlite3.Connection) -> None:
+        self.conn = conn
+        self.close = weakref.finalize(self, conn.close)  # runs once, however it is reached
+
+
 class RunStore:
     """Runs in one SQLite file; safe to use from many threads.
+
+    Connections: each thread opens its own on first use (thread-local), and each open
+    trajectory file (:meth:`open_trajectory_file`) one more. Their lifetime is bounded:
+
+    - a thread's connection is closed when the thread ends: its thread-local holder is then
+      collected and a finalizer closes it, so the threads of a pool that come and go leave no
+      connection behind (a store dropped unclosed closes its connections the same way);
+    - :meth:`close` closes every connection still open, those of live threads and of open
+      trajectory files too; the store tracks them weakly, so the ended threads' drop out.
+      Call it once the threads using the store are done with it.
+
+    A closed store refuses further use with :class:`StoreError` (it never reopens).
 
     Args:
         path: the database file (created with its folder if missing).
@@ -297,9 +372,14 @@ class RunStore:
         self.max_bytes = max_bytes
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._local = threading.local()
-        self._all: list[sqlite3.Connection] = []
-        self._lock = threading.Lock()
-        self._migrate()
+        self._open: weakref.WeakSet[_ThreadConnection | BlobFile] = weakref.WeakSet()
+        self._lock = threading.Lock()  # guards _open and _closed
+        self._closed = False
+        try:
+            self._migrate()
+        except BaseException:
+            self.close()
+            raise
 
     # ------------------------------------------------------------------ connections
 
@@ -313,35 +393,69 @@ class RunStore:
         return conn
 
     def _conn(self) -> sqlite3.Connection:
-        conn = getattr(self._local, "conn", None)
-        if conn is None:
-            conn = self._connect()
-            self._local.conn = conn
-            with self._lock:
-                self._all.append(conn)
-        return conn
+        """This thread's connection (opened on first use); StoreError once closed."""
+        self._refuse_if_closed()
+        holder = getattr(self._local, "holder", None)
+        if holder is None:
+            holder = _ThreadConnection(self._connect())
+            self._track(holder)
+            self._local.holder = holder
+        return holder.conn
+
+    def _track(self, owner: _ThreadConnection | BlobFile) -> None:
+        """Register the owner of a new connection for :meth:`close`; if the store closed
+        meanwhile, close it and raise StoreError."""
+        with self._lock:
+            if not self._closed:
+                self._open.add(owner)
+                return
+        owner.close()
+        self._refuse_if_closed()
+
+    def _refuse_if_closed(self) -> None:
+        if self._closed:
+            raise StoreError(f"{self.path}: the run store is closed")
+
+    @property
+    def open_connections(self) -> int:
+        """Number of connections open now (threads' and trajectory files')."""
+        with self._lock:
+            return len(self._open)
 
     def close(self) -> None:
-        """Close every connection (the store must not be used afterwards)."""
+        """Close every connection; the store refuses any use afterwards. Idempotent."""
         with self._lock:
-            conns, self._all = self._all, []
-        for conn in conns:
-            conn.close()
-        self._local = threading.local()
+            self._closed = True
+            owners = list(self._open)
+            self._open.clear()
+        for owner in owners:
+            owner.close()
 
     def _migrate(self) -> None:
         conn = self._conn()
         conn.execute("PRAGMA journal_mode = WAL")
-        current = conn.execute("PRAGMA user_version").fetchone()[0]
+        if self._checked_version(conn) == SCHEMA_VERSION:
+            return
+        conn.execute("BEGIN IMMEDIATE")  # so one process migrates; the others find it done
+        try:
+            for version in range(self._checked_version(conn) + 1, SCHEMA_VERSION + 1):
+                for statement in _statements(MIGRATIONS[version - 1]):
+                    conn.execute(statement)
+                conn.execute(f"PRAGMA user_version = {version}")
+            conn.execute("COMMIT")
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+
+    def _checked_version(self, conn: sqlite3.Connection) -> int:
+        """The file's schema version; StoreError when it is newer than this code's."""
+        current = int(conn.execute("PRAGMA user_version").fetchone()[0])
         if current > SCHEMA_VERSION:
             raise StoreError(
                 f"{self.path}: schema version {current} is newer than this version of "
                 f"swarmlab supports ({SCHEMA_VERSION}); upgrade swarmlab"
             )
-        for version in range(current + 1, SCHEMA_VERSION + 1):
-            conn.executescript(
-                f"BEGIN;\n{MIGRATIONS[version - 1]}\nPRAGMA user_version = {version};\nCOMMIT;"
-            )
+        return current
 
     @property
     def schema_version(self) -> int:
@@ -420,13 +534,13 @@ class RunStore:
                     run_id,
                 ),
             )
-            for table, blob in (
-                ("series", result.series_blob),
-                ("trajectories", result.trajectory_blob),
+            for table, blob in zip(
+                RESULT_TABLES, (result.series_blob, result.trajectory_blob), strict=True
             ):
-                if blob is not None:
+                if blob is not None:  # an upsert: an update fires the size trigger, see above
                     conn.execute(
-                        f"INSERT OR REPLACE INTO {table} (run_id, data) VALUES (?, ?)",
+                        f"INSERT INTO {table} (run_id, data) VALUES (?, ?) "
+                        "ON CONFLICT (run_id) DO UPDATE SET data = excluded.data",
                         (run_id, blob),
                     )
             conn.execute("COMMIT")
@@ -453,15 +567,10 @@ class RunStore:
         self, conn: sqlite3.Connection | None = None, *, excluding: str | None = None
     ) -> int:
         """Total size of the stored series and trajectory blobs [bytes], without run
-        ``excluding``'s."""
-        total = 0
-        for table in ("series", "trajectories"):
-            row = (conn or self._conn()).execute(
-                f"SELECT COALESCE(SUM(length(data)), 0) FROM {table} WHERE run_id IS NOT ?",
-                (excluding,),
-            )
-            total += int(row.fetchone()[0])
-        return total
+        ``excluding``'s: the ``results_size`` row, less one run's blobs, found by key."""
+        conn = conn or self._conn()
+        total = int(conn.execute("SELECT bytes FROM results_size").fetchone()[0])
+        return total - (_run_bytes(conn, excluding) if excluding is not None else 0)
 
     def largest_runs(
         self, conn: sqlite3.Connection | None = None, limit: int = LARGEST_LISTED
@@ -556,7 +665,9 @@ class RunStore:
         return self._blob("trajectories", run_id)
 
     def open_trajectory_file(self, run_id: str) -> BlobFile | None:
-        """The stored trajectory npz of a run as a file (close it), or None."""
+        """The stored trajectory npz of a run as a file (close it; :meth:`close` does too),
+        or None."""
+        self._refuse_if_closed()
         conn = self._connect()
         try:
             conn.execute("BEGIN")  # one read snapshot for the look-up and every read
@@ -566,10 +677,12 @@ class RunStore:
             if row is None:
                 conn.close()
                 return None
-            return BlobFile(conn, conn.blobopen("trajectories", "data", row[0], readonly=True))
+            file = BlobFile(conn, conn.blobopen("trajectories", "data", row[0], readonly=True))
         except BaseException:
             conn.close()
             raise
+        self._track(file)
+        return file
 
     def open_trajectory(self, run_id: str) -> StoredTrajectory | None:
         """The stored trajectory of a run, read lazily (close it), or None."""
@@ -639,6 +752,29 @@ class RunStore:
             self.delete(run_id)
             raise
         return run_id
+
+
+def _run_bytes(conn: sqlite3.Connection, run_id: str) -> int:
+    """Size of one run's series and trajectory blobs [bytes], looked up by key."""
+    row = conn.execute(
+        "SELECT (SELECT COALESCE(SUM(length(data)), 0) FROM series WHERE run_id = ?1) "
+        "+ (SELECT COALESCE(SUM(length(data)), 0) FROM trajectories WHERE run_id = ?1)",
+        (run_id,),
+    ).fetchone()
+    return int(row[0])
+
+
+def _statements(script: str) -> Iterator[str]:
+    """The statements of an SQL script, one by one (a trigger's body stays whole), to run
+    them inside a transaction: ``executescript`` would commit it first."""
+    pending = ""
+    for line in script.splitlines(keepends=True):
+        pending += line
+        if sqlite3.complete_statement(pending):
+            yield pending.strip()
+            pending = ""
+    if pending.strip():
+        raise ValueError(f"incomplete SQL statement: {pending.strip()!r}")
 
 
 def new_run_id() -> str:
