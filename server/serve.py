@@ -2,8 +2,8 @@
 
 The live simulation steps in its own thread; the viewer (viser, ``server.viewer``, when
 installed) listens on the viewer port; uvicorn serves the API and the dashboard on the API
-port. Ctrl-C or SIGTERM: uvicorn stops taking requests, the run manager interrupts running
-runs, then the viewer and the simulation stop.
+port. Ctrl-C or SIGTERM: uvicorn stops taking requests, the viewer stops, the run manager
+interrupts running runs, the store closes, then the simulation stops.
 
 Both ports follow one access model (``server.access``). Bound to anything but loopback, the
 server is never open: with no token given, one is generated and printed once with the

@@ -272,3 +272,18 @@ def test_a_token_is_required_except_on_published_endpoints_anyone_may_read(tmp_p
     assert "security" not in document["paths"]["/api/health"]["get"]
     refusal = document["paths"]["/api/runs"]["post"]["responses"]["403"]
     assert refusal["content"]["application/json"]["schema"]["$ref"].endswith("/ErrorBody")
+
+
+def test_shutdown_stops_the_viewer_while_the_store_is_open(tmp_path):
+    app = create_app(Settings(db_path=tmp_path / "runs.sqlite3", workers=1))
+    counts_at_stop: list[dict[str, int]] = []
+
+    class Viewer:  # what the lifespan asks of swarmlab serve's viewer
+        def stop(self) -> None:
+            counts_at_stop.append(app.state.store.counts())  # a closed store would raise
+
+    app.state.viewer = Viewer()
+    with TestClient(app):
+        pass
+    assert len(counts_at_stop) == 1
+    assert app.state.store.open_connections == 0  # then the store closed

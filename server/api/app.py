@@ -48,7 +48,8 @@ def create_app(
             token is a ValueError, never an open server).
 
     The run manager starts with the application's lifespan (``with TestClient(app)``, or
-    uvicorn) and, at shutdown, interrupts running runs and stops its workers.
+    uvicorn); at shutdown the viewer of ``app.state.viewer`` stops, the manager interrupts
+    running runs and stops its workers, and the store closes.
     """
     settings = settings or Settings()
     policy = policy or AccessPolicy.from_settings(settings)
@@ -62,6 +63,8 @@ def create_app(
         try:
             yield
         finally:
+            if app.state.viewer is not None:  # it saves runs to the store: it stops first
+                await run_in_threadpool(app.state.viewer.stop)
             await run_in_threadpool(manager.close)
             store.close()
             log.info("api stopped")

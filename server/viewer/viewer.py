@@ -177,6 +177,7 @@ class Viewer:
         self._host, self._port, self._period = host, port, 1.0 / fps
         self._events: collections.deque[str] = collections.deque(maxlen=50)
         self._stop = threading.Event()
+        self._stopped = False  # stop() ran
         self._thread: threading.Thread | None = None
         self._scene_key: tuple[str, int] | None = None
         self._last_slow = -math.inf
@@ -250,7 +251,10 @@ class Viewer:
 
     def stop(self) -> None:
         """Stop the frame loop, any mission being computed, a tuning of the panel's own and
-        the viser server (the session keeps running)."""
+        the viser server (the session keeps running). Once: later calls do nothing."""
+        if self._stopped:
+            return
+        self._stopped = True
         self.runner.stop()
         self.gui.tuning.close()
         self.sandboxes.stop()
