@@ -327,7 +327,7 @@ def test_a_user_who_moves_the_camera_takes_it_over_until_follow_is_ticked_again(
 
 
 @pytest.mark.browser
-@pytest.mark.slow  # about 40 s: a headless Chromium renders this scene at about 1 frame/s
+@pytest.mark.slow  # about 20 s: a headless Chromium renders this scene at about 1 frame/s
 @pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
 def test_a_mouse_drag_in_the_browser_takes_the_camera_over():
     playwright = pytest.importorskip("playwright.sync_api")
@@ -347,12 +347,17 @@ def test_a_mouse_drag_in_the_browser_takes_the_camera_over():
             browser = launch_chromium(p)
             page = browser.new_page(viewport={"width": 1000, "height": 700})
             page.goto(viewer.url)
+            page.bring_to_front()  # headless: frames, and so camera messages, run in front
             assert wait_for(lambda: len(viewer.server.get_clients()) == 1, timeout=60)
             client = next(iter(viewer.server.get_clients().values()))
             follow = viewer.scene.camera
             browser_state = lambda: follow._browsers.get(client.client_id)  # noqa: E731
             assert wait_for(lambda: browser_state() is not None and browser_state().armed, 60)
             assert not follow.taken(client.client_id)  # its echoes are recognised
+            # headless Chromium draws about 1 frame/s: a drag while the follow camera moves
+            # races the server's next pose (6 to 9 drags of 5 s each here); paused, the swarm
+            # and so the camera stay put, and the first drag shows
+            session.pause()
 
             def drag() -> bool:
                 """Drag the view a little (as a person would, over a few frames)."""
@@ -363,6 +368,7 @@ def test_a_mouse_drag_in_the_browser_takes_the_camera_over():
                 return follow.taken(client.client_id)
 
             assert wait_for(drag, timeout=60, poll=0.5)
+            session.play()
             viewer.options.follow = False  # Follow unticked ...
             assert wait_for(lambda: viewer.scene._follow_paused, timeout=30)
             viewer.options.follow = True  # ... and ticked again
