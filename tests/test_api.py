@@ -487,6 +487,9 @@ def test_open_in_viewer(client):
         def open_replay(self, replay):
             self.opened.append(replay)
 
+        def stop(self):  # the API's shutdown stops its viewer
+            pass
+
     client.app.state.viewer = viewer = FakeViewer()
     response = client.post(f"/api/runs/{run_id}/open-in-viewer")
     assert response.status_code == 200

@@ -56,6 +56,9 @@ class FakeViewer:
     def open_replay(self, replay) -> None:
         self.opened.append(replay)
 
+    def stop(self) -> None:
+        """The API's shutdown stops its viewer."""
+
 
 def test_a_study_runs_over_rest_to_its_end(tmp_path):
     settings = Settings(db_path=tmp_path / "runs.sqlite3", workers=1)
