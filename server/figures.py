@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from sim.config import Config, ConfigError, validate_config
 from sim.maps import world_of
@@ -47,18 +48,29 @@ def references(config: Config) -> dict[str, float | None]:
     }
 
 
-def analysis_data(record: RunRecord, *, max_points: int = 2000) -> dict[str, Any]:
+def analysis_step(samples: int, max_points: int) -> int:
+    """Every how many of ``samples`` the analysis keeps one, to keep at most ``max_points``."""
+    return max(1, int(np.ceil(samples / max_points)))
+
+
+def analysis_data(
+    record: RunRecord,
+    *,
+    max_points: int = 2000,
+    positions: npt.NDArray[np.float64] | None = None,
+) -> dict[str, Any]:
     """The data behind the analysis plots, JSON-ready (NaN becomes None).
 
     Keys: ``time``, ``series`` (by name), ``references``, ``trajectories`` (per agent, lists of
     [east, north] at most ``max_points`` samples), ``cylinders`` ([north, east, radius]).
+    ``positions`` are the frames kept, ``record.pos[::analysis_step(...)]`` (NED, m), when
+    they were read apart (a stored run's, frame by frame); default: from ``record``.
     """
     config = validate_config(record.config)
-    step = max(1, int(np.ceil(len(record.time) / max_points)))
+    step = analysis_step(len(record.time), max_points)
     world = world_of(config)
-    trajectories = [
-        np.round(record.pos[::step, i, 1::-1], 3).tolist() for i in range(record.pos.shape[1])
-    ]
+    kept = record.pos[::step] if positions is None else positions
+    trajectories = [np.round(kept[:, i, 1::-1], 3).tolist() for i in range(kept.shape[1])]
     return {
         "time": _clean(record.time[::step]),
         "series": {name: _clean(values[::step]) for name, values in record.series.items()},

@@ -474,6 +474,29 @@ def test_analysis_data_of_a_run(client):
     assert client.get(f"/api/runs/{run_id}/analysis?max_points=1").status_code == 422
 
 
+@pytest.mark.parametrize("max_points", [3, 7, 2000])
+def test_analysis_reads_only_the_frames_it_keeps_and_equals_the_whole_record(
+    client, max_points, monkeypatch
+):
+    from server.figures import analysis_data
+
+    run_id = post(client, SHORT).json()["id"]
+    wait_for(client, run_id, ("done",))
+    store = client.app.state.store
+    record = store.load_record(run_id)
+    whole = json.loads(json.dumps(analysis_data(record, max_points=max_points)))
+
+    def whole_trajectory(run_id):
+        raise AssertionError("the analysis loaded the whole trajectory")
+
+    monkeypatch.setattr(store, "trajectory", whole_trajectory)
+    served = client.get(f"/api/runs/{run_id}/analysis", params={"max_points": max_points}).json()
+    assert served == whole
+    kept = {3: [0, 4, 8], 7: [0, 2, 4, 6, 8, 10], 2000: list(range(11))}[max_points]
+    assert len(record.time) == 11 and len(served["trajectories"][0]) == len(kept)
+    assert served["trajectories"][0][-1] == np.round(record.pos[kept[-1], 0, 1::-1], 3).tolist()
+
+
 def test_open_in_viewer(client):
     run_id = post(client, SHORT).json()["id"]
     wait_for(client, run_id, ("done",))

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import anyio
+import numpy as np
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import StreamingResponse
@@ -304,9 +305,16 @@ def get_analysis(
     """The data of SwarmLab's offline analysis plots (``swarmlab plot``): series, reference
     lines (d_ref, 2 r_coll, r, v_ref, max_v, max_a), top-view trajectories [east, north] and
     cylinders; NaN is null."""
-    from server.figures import analysis_data
+    from server.figures import analysis_data, analysis_step
 
-    return json_response(analysis_data(_record(store, run_id), max_points=max_points))
+    record = _record(store, run_id, with_trajectory=False)  # frames: only those kept, below
+    step = analysis_step(len(record.time), max_points)
+    trajectory = store.open_trajectory(run_id)
+    if trajectory is None:  # deleted since
+        raise HTTPException(404, f"run {run_id} has no results")
+    with trajectory:
+        positions = trajectory.frames_of("pos", np.arange(0, trajectory.frames, step))
+    return json_response(analysis_data(record, max_points=max_points, positions=positions))
 
 
 @router.post(
