@@ -42,13 +42,14 @@ def test_a_new_file_gets_the_current_schema_in_wal_mode(store):
     conn.close()
 
 
-def test_a_newer_schema_is_refused(tmp_path):
+def test_a_newer_schema_is_refused_leaving_no_connection(tmp_path):
     path = tmp_path / "future.sqlite3"
     conn = sqlite3.connect(path)
     conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
     conn.close()
     with pytest.raises(StoreError, match="newer"):
         RunStore(path)
+    assert files_open_on(path) == []
 
 
 def test_reopening_keeps_data_and_version(tmp_path):
@@ -202,16 +203,6 @@ def test_a_thread_connection_is_closed_when_its_thread_ends(store):
     after_one = len(files_open_on(store.path))
     assert all(is_closed(in_a_thread()) for _ in range(20))
     assert store.open_connections == 1 and len(files_open_on(store.path)) <= after_one
-
-
-def test_a_failed_open_leaves_no_connection(tmp_path):
-    path = tmp_path / "future.sqlite3"
-    conn = sqlite3.connect(path)
-    conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
-    conn.close()
-    with pytest.raises(StoreError, match="newer"):
-        RunStore(path)
-    assert files_open_on(path) == []
 
 
 # ------------------------------------------------------------------ byte total
