@@ -177,7 +177,6 @@ class Viewer:
         self._host, self._port, self._period = host, port, 1.0 / fps
         self._events: collections.deque[str] = collections.deque(maxlen=50)
         self._stop = threading.Event()
-        self._stopped = False  # stop() ran
         self._thread: threading.Thread | None = None
         self._scene_key: tuple[str, int] | None = None
         self._last_slow = -math.inf
@@ -252,13 +251,12 @@ class Viewer:
     def stop(self) -> None:
         """Stop the frame loop, any mission being computed, a tuning of the panel's own and
         the viser server (the session keeps running). Once: later calls do nothing."""
-        if self._stopped:
+        if self._stop.is_set():
             return
-        self._stopped = True
+        self._stop.set()  # the frame loop ends after its current frame
         self.runner.stop()
         self.gui.tuning.close()
         self.sandboxes.stop()
-        self._stop.set()
         if self._thread is not None:
             self._thread.join(5.0)
         self.gate.stop()
