@@ -10,7 +10,7 @@ FROM python:3.11-slim
 ENV PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     PIP_NO_CACHE_DIR=1 \
-    NUMBA_CACHE_DIR=/tmp/numba-cache \
+    NUMBA_CACHE_DIR=/opt/swarmlab/numba-cache \
     SWARMLAB_DB_PATH=/data/swarmlab-runs.sqlite3
 
 WORKDIR /app
@@ -23,10 +23,16 @@ COPY sim ./sim
 COPY server ./server
 COPY presets ./presets
 COPY web ./web
+# The kernels are compiled at build time (`swarmlab warm`, about 90 s on 2 cores) into the
+# image's numba cache, so that a container starts at once. numba keys its cache by CPU model:
+# on a host whose processor differs from the build machine's, the first use compiles once more,
+# into the same folder, which the server's user owns.
 RUN pip install . \
+    && swarmlab warm \
     && useradd --create-home --uid 10001 swarmlab \
     && mkdir -p /data \
-    && chown swarmlab /data
+    && chown swarmlab /data \
+    && chown -R swarmlab "$NUMBA_CACHE_DIR"
 
 USER swarmlab
 VOLUME ["/data"]
