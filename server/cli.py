@@ -65,6 +65,11 @@ def _parser() -> argparse.ArgumentParser:
         help="override a parameter, e.g. --set swarm.nb_agents=50 (repeatable)",
     )
     run.add_argument("--out", type=Path, help="folder for config.json, metrics.csv, trajectory.npz")
+    run.add_argument(
+        "--parquet",
+        action="store_true",
+        help="with --out: also metrics.parquet and trajectory.parquet (needs the parquet extra)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(
         "--plugin",
@@ -147,7 +152,11 @@ def load_plugins(names: Sequence[str]) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from sim.mission import is_mission_preset
 
+    if args.parquet and args.out is None:
+        raise ConfigError("--parquet writes into the run folder: give --out DIR too")
     if is_mission_preset(args.preset):
+        if args.parquet:
+            raise ConfigError("--parquet is for swarm runs; a mission writes its CSV files")
         from server.mission_cli import run_mission_command
 
         return run_mission_command(args.preset, args.overrides, args.out, args.quiet)
@@ -161,7 +170,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.out is not None:
         from server.export import write_run_folder
 
-        for path in write_run_folder(record, args.out):
+        paths = write_run_folder(record, args.out)
+        if args.parquet:
+            from server.parquet import write_parquet
+
+            paths += write_parquet(record, args.out)
+        for path in paths:
             print(f"wrote {path}")
     return 0
 
