@@ -52,9 +52,8 @@ def trajectory_table(record: RunRecord) -> Any:
         "time": np.repeat(np.asarray(record.time[:frames], dtype=np.float64), agents),
         "agent": np.tile(np.arange(agents, dtype=np.int32), frames),
     }
-    for k, axis in enumerate(AXES):
-        columns[axis] = record.pos[:, :, k].reshape(-1)
-        columns[f"v{axis}"] = record.vel[:, :, k].reshape(-1)
+    columns.update({axis: record.pos[:, :, k].reshape(-1) for k, axis in enumerate(AXES)})
+    columns.update({f"v{axis}": record.vel[:, :, k].reshape(-1) for k, axis in enumerate(AXES)})
     return pa.table(columns)
 
 

@@ -29,7 +29,7 @@ def test_run_writes_parquet_files_that_pandas_reads_back(tmp_path, capsys):
         np.testing.assert_array_equal(metrics[name].to_numpy(), record.series[name])
 
     trajectory = pd.read_parquet(out / "trajectory.parquet")
-    assert list(trajectory.columns) == ["time", "agent", "x", "vx", "y", "vy", "z", "vz"]
+    assert list(trajectory.columns) == ["time", "agent", "x", "y", "z", "vx", "vy", "vz"]
     assert len(trajectory) == 11 * 6
     drone_3 = trajectory[trajectory["agent"] == 3]
     np.testing.assert_array_equal(drone_3["time"].to_numpy(), record.time)
