@@ -15,7 +15,8 @@ only when that succeeded.
 
 Pacing: ``speed`` simulated seconds per wall second (1 = real time, ``math.inf`` = as fast as
 possible), measured from a reference point (wall time, simulated time) that play, a speed
-change, a reset and a step request move to now. ``step(n)`` runs its steps in batches like
+change, a reset and a step request move to now; a stall of more than :data:`MAX_LAG` moves it
+too (the session never races to catch up). ``step(n)`` runs its steps in batches like
 playing does, as fast as possible. A diverging simulation pauses with the reason in
 ``status()["error"]``; reaching ``sim.end_time`` pauses with ``finished`` set.
 
@@ -46,6 +47,10 @@ log = logging.getLogger(__name__)
 MAX_BATCH_WALL = 1 / 60
 """Longest stretch of stepping between two publications and two command drains [s of wall
 time] (a batch always takes at least one step)."""
+
+MAX_LAG = 0.25
+"""A session this far behind its pace [s of simulated time] drops the backlog and goes on at its
+pace from now, instead of racing to catch up after a stall (a kernel compiling, a slow frame)."""
 
 MAX_SPEED = 1000.0
 """Largest finite speed multiplier accepted (use math.inf for as fast as possible)."""
@@ -308,7 +313,7 @@ class LiveSession:
     def _running(self) -> bool:
         return self._thread is not None and self._thread.is_alive() and not self._stop.is_set()
 
-    def advance(self, max_wall: float = MAX_BATCH_WALL, max_lag: float = math.inf) -> bool:
+    def advance(self, max_wall: float = MAX_BATCH_WALL, max_lag: float = MAX_LAG) -> bool:
         """Run the queued commands and one batch of steps in the caller's thread, as the
         simulation thread would: for a driver that steps many sessions in one thread
         (``server.viewer.sandbox``) instead of :meth:`start`. The batch lasts at most
@@ -331,9 +336,7 @@ class LiveSession:
                 return True
             if not self._playing or self._finished:
                 return False
-            if self._lag() > max_lag:
-                self._pace_from_now()
-            return self._play_batch(max_wall)
+            return self._play_batch(max_wall, max_lag)
 
     def _serve_here(self) -> None:
         """Without a simulation thread: the queued commands and requested steps, now."""
@@ -433,9 +436,11 @@ class LiveSession:
         target = self._sim_origin + (self._clock() - self._wall_origin) * self._speed
         return self._sim.state.time + dt <= target + 1e-12
 
-    def _play_batch(self, max_wall: float = MAX_BATCH_WALL) -> bool:
-        """Step as pacing wants for at most ``max_wall`` [s]; publish what changed; whether it
-        stepped."""
+    def _play_batch(self, max_wall: float = MAX_BATCH_WALL, max_lag: float = MAX_LAG) -> bool:
+        """Step as pacing wants for at most ``max_wall`` [s], after dropping a backlog of more
+        than ``max_lag`` [s simulated]; publish what changed; whether it stepped."""
+        if self._lag() > max_lag:
+            self._pace_from_now()
         dt = self._sim.config.sim.dt
         start = self._clock()
         steps = 0

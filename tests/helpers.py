@@ -58,6 +58,17 @@ def wait_for(predicate: Any, timeout: float = 15.0, poll: float = 0.02) -> bool:
     return False
 
 
+def play_for(live: Any, move_clock: Any, seconds: float, *, step: float = 0.1) -> None:
+    """Move a playing session's fake wall clock ``seconds`` forward, ``step`` at a time, and
+    after each move wait until the session has stepped to its pace (a session drops a backlog
+    larger than ``server.live.MAX_LAG`` instead of catching up, so one long jump is a stall)."""
+    moves = round(seconds / step)
+    for _ in range(moves):
+        due = live.status()["time"] + step * live.status()["speed"]
+        move_clock(step)
+        assert wait_for(lambda due=due: live.status()["time"] >= due - 1e-9), f"not at {due} s"
+
+
 CHROMIUM = "/usr/bin/chromium"
 """Debian's Chromium (the browser tests skip without it)."""
 CHROMIUM_ARGS = [

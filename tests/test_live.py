@@ -6,7 +6,8 @@ import pytest
 
 from server.live import LiveSession
 from sim.config import ConfigError, load_config
-from tests.helpers import wait_for
+from server.live import MAX_LAG
+from tests.helpers import play_for, wait_for
 
 
 @pytest.fixture
@@ -86,6 +87,9 @@ class FakeClock:
     def __call__(self) -> float:
         return self.now
 
+    def move(self, seconds: float) -> None:
+        self.now += seconds
+
 
 def test_real_time_pacing_follows_the_wall_clock():
     clock = FakeClock()
@@ -93,8 +97,7 @@ def test_real_time_pacing_follows_the_wall_clock():
     live.start()
     try:
         dt = live.config.sim.dt
-        clock.now += 0.5  # half a wall second at 2x: one simulated second is due
-        assert wait_for(lambda: live.status()["time"] >= 1.0 - dt / 2)
+        play_for(live, clock.move, 0.5, step=0.05)  # half a wall second at 2x: 1 s simulated
         live.set_speed(2.0)  # a command round trip: the thread has looped since
         assert live.status()["time"] == pytest.approx(1.0, abs=dt / 2)  # and no further
     finally:
@@ -107,13 +110,32 @@ def test_reset_paces_from_the_reset():
     live.start()
     try:
         dt = live.config.sim.dt
-        clock.now += 3.0
-        assert wait_for(lambda: live.status()["time"] >= 3.0 - dt / 2)
+        play_for(live, clock.move, 3.0)
         live.reset()
-        clock.now += 0.5  # after the reset, half a second is due, not 3.5
-        assert wait_for(lambda: live.status()["time"] >= 0.5 - dt / 2)
+        play_for(live, clock.move, 0.5)  # after the reset, half a second is due, not 3.5
         live.set_speed(1.0)
         assert live.status()["time"] == pytest.approx(0.5, abs=dt / 2)
+    finally:
+        live.stop()
+
+
+def test_a_stall_is_not_caught_up_by_racing():
+    """After a stall (a kernel compiling: 5 s without a step) the swarm goes on at real time
+    from where it stands instead of flying the missed 5 s at full speed."""
+    clock = FakeClock()
+    live = LiveSession(load_config("swarmlab_default"), speed=1.0, clock=clock)
+    live.start()
+    try:
+        dt = live.config.sim.dt
+        play_for(live, clock.move, 1.0)
+        clock.move(5.0)  # the stall
+        for _ in range(2):  # two command round trips: the thread has played a batch between
+            live.set_params({})
+        play_for(live, clock.move, 0.5)
+        live.set_speed(1.0)  # a command round trip: the thread has looped since
+        assert live.status()["time"] == pytest.approx(1.5, abs=dt / 2)  # not 6.5
+        clock.move(0.9 * MAX_LAG)  # a short hiccup is still made up
+        assert wait_for(lambda: live.status()["time"] >= 1.5 + 0.9 * MAX_LAG - dt)
     finally:
         live.stop()
 

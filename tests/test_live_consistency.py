@@ -19,7 +19,7 @@ from server.live import LiveSession
 from server.settings import Settings
 from sim.config import Config, ConfigError, load_config
 from sim.simulation import Simulation
-from tests.helpers import wait_for
+from tests.helpers import play_for, wait_for
 
 UNPLACEABLE = {"swarm.nb_agents": 1000, "swarm.min_spacing": 3.0, "swarm.init_rng": "numpy"}
 """Valid overrides whose agents cannot be placed (ConfigError when the Simulation is built)."""
@@ -225,13 +225,11 @@ def test_a_reset_while_playing_does_not_fast_forward(restart):
     live = LiveSession(small_config(), speed=1.0, playing=True, clock=clock)
     live.start()
     try:
-        clock.advance(2.0)
-        assert wait_for(lambda: live.status()["time"] >= 2.0 - 1e-9)
+        play_for(live, clock.advance, 2.0)
         assert live.status()["time"] == pytest.approx(2.0, abs=0.011)  # paced: no further
         restart(live)
         assert live.status()["time"] == 0.0
-        clock.advance(0.5)
-        assert wait_for(lambda: live.status()["time"] >= 0.5 - 1e-9)
+        play_for(live, clock.advance, 0.5)
         live.pause()
         assert live.status()["time"] == pytest.approx(0.5, abs=0.011)  # not 2.5: caught up
     finally:

@@ -42,8 +42,6 @@ CloseReason = Literal["back", "idle", "left", "switched off", "stopped"]
 
 SLICE = 0.004
 """Longest batch of one sandbox's steps before the worker moves to the next [s of wall time]."""
-MAX_LAG = 0.25
-"""A sandbox this far behind real time [s simulated] drops the backlog instead of catching up."""
 WATCH_PERIOD = 1.0
 """How often the worker checks that the demo keeps real time [s of wall time]."""
 BEHIND = 0.95
@@ -325,7 +323,7 @@ class SandboxManager:
                 if box.closed:
                     continue
                 try:
-                    stepped += box.session.advance(SLICE, MAX_LAG)
+                    stepped += box.session.advance(SLICE)
                     if box.view is not None:
                         box.view.draw(time.perf_counter() if now is None else now)
                 except Exception:  # one broken sandbox must not stop the others
