@@ -10,8 +10,9 @@ Controls (play, pause, step, speed, parameter changes, reset) are commands that 
 runs between two batches (a batch lasts at most :data:`MAX_BATCH_WALL`); the caller waits
 until its command ran, so that what it reads afterwards is true, and gets the command's error
 (a refused parameter change or restart raises :class:`~sim.config.ConfigError` and changes
-nothing). A restart builds the new simulation in the caller's thread first and swaps it in
-only when that succeeded.
+nothing; a command the thread cannot take because it is compiling a kernel raises
+:class:`~server.compiling.EngineCompiling` after :data:`COMPILE_GRACE`). A restart builds
+the new simulation in the caller's thread first and swaps it in only when that succeeded.
 
 Pacing: ``speed`` simulated seconds per wall second (1 = real time, ``math.inf`` = as fast as
 possible), measured from a reference point (wall time, simulated time) that play, a speed
@@ -38,6 +39,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar, cast
 
+from server.compiling import WATCH, EngineCompiling
 from sim.config import Config, ConfigError, apply_overrides, validate_config
 from sim.record import RunRecord
 from sim.simulation import Simulation, SimulationDiverged, Snapshot
@@ -61,6 +63,11 @@ MAX_PENDING_STEPS = 1_000_000
 COMMAND_TIMEOUT = 10.0
 """Longest wait for the simulation thread to take a command [s of wall time]; past it the
 command is dropped and the caller gets TimeoutError."""
+
+COMPILE_GRACE = 0.5
+"""How long a control waits [s of wall time] for a simulation thread that is compiling a kernel
+before it answers :class:`~server.compiling.EngineCompiling` (instead of waiting out
+:data:`COMMAND_TIMEOUT`)."""
 
 POLL = 0.1
 """How often a caller waiting for its command checks that the simulation thread lives [s]."""
@@ -299,11 +306,14 @@ class LiveSession:
         with self._lock:
             self._commands.append(command)
         self._wake.set()
-        deadline = time.monotonic() + COMMAND_TIMEOUT
+        sent = time.monotonic()
         while not command.done.is_set():
+            waited = time.monotonic() - sent
             if not self._running():
                 self._serve_here()
-            elif time.monotonic() > deadline and command.cancel():
+            elif waited > COMPILE_GRACE and WATCH.active and command.cancel():
+                raise EngineCompiling()
+            elif waited > COMMAND_TIMEOUT and command.cancel():
                 raise TimeoutError(
                     f"the live simulation did not take the command in {COMMAND_TIMEOUT:g} s"
                 )

@@ -92,12 +92,15 @@ def run_serve(args: argparse.Namespace) -> int:
     from server.api.logs import configure_logging
     from server.api.studies import manager_of
     from server.live import LiveSession
+    from server.warm import prepare
     from sim.config import load_config
 
     settings = settings_from_args(args)
     configure_logging(settings.log_format, settings.log_level)
     policy = AccessPolicy.from_settings(settings)
-    session = LiveSession(load_config(args.preset), speed=1.0, playing=True)
+    config = load_config(args.preset)
+    prepare(args.preset, lambda line: print(line, flush=True))  # before the page opens
+    session = LiveSession(config, speed=1.0, playing=True)
     app = create_app(settings, live=session, policy=policy)
     viewer = _start_viewer(session, settings, app.state.store, policy)
     app.state.viewer = viewer

@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from server.compiling import WATCH
 from sim.config import load_config, preset_names
 from sim.mission import load_mission
 from sim.mission.run import run_mission
@@ -62,6 +63,23 @@ def warm(report: Callable[[str, float], None] = lambda label, seconds: None) -> 
         fly()
         report(label, time.perf_counter() - began)
     return time.perf_counter() - start
+
+
+def prepare(preset: str, out: Callable[[str], None] = print) -> float:
+    """Fly ``preset`` (a name or a TOML path, and the swarm it is compared with, if any) for
+    :data:`FLIGHT` s, so that its kernels are compiled, or loaded from the cache, before a live
+    session opens on it; ``out`` gets a line before and one after. Returns the wall time [s]."""
+    out(f"Preparing the engine for {preset} (a first start on this machine compiles its")
+    out("  kernels: about a minute on 2 cores; later starts load them from the cache)...")
+    start, compiled = time.perf_counter(), WATCH.finished
+    short = load_config(preset, {"sim.end_time": FLIGHT})
+    for swarm in filter(None, (short, short.second_swarm())):
+        Simulation(swarm).run()
+    seconds = time.perf_counter() - start
+    compiled = WATCH.finished - compiled
+    how = f"{compiled} kernels compiled" if compiled else "kernels loaded from the cache"
+    out(f"  ready in {seconds:.0f} s ({how})")
+    return seconds
 
 
 def add_warm_parser(sub: Any) -> None:

@@ -1,12 +1,14 @@
 """The live session: a simulation thread driven by queued commands."""
 
 import math
+import threading
 
+import numba
 import pytest
 
-from server.live import LiveSession
+from server.compiling import WATCH, EngineCompiling
+from server.live import MAX_LAG, LiveSession
 from sim.config import ConfigError, load_config
-from server.live import MAX_LAG
 from tests.helpers import play_for, wait_for
 
 
@@ -138,6 +140,38 @@ def test_a_stall_is_not_caught_up_by_racing():
         assert wait_for(lambda: live.status()["time"] >= 1.5 + 0.9 * MAX_LAG - dt)
     finally:
         live.stop()
+
+
+def test_numba_compilations_are_counted():
+    before = WATCH.finished
+    numba.njit(lambda x: x + 1)(1)  # a new function: compiled, not loaded from the cache
+    assert WATCH.finished > before and not WATCH.active
+
+
+def test_a_control_behind_a_compiling_kernel_answers_at_once(session):
+    """While the simulation thread compiles (here: a step that says it compiles and waits),
+    a control is refused with EngineCompiling after COMPILE_GRACE, not COMMAND_TIMEOUT."""
+    compiling, release = threading.Event(), threading.Event()
+    take_step = session._take_step
+
+    def a_step_that_compiles() -> bool:
+        WATCH.on_start(None)
+        compiling.set()
+        try:
+            release.wait(30)
+        finally:
+            WATCH.on_end(None)
+        return take_step()
+
+    session._take_step = a_step_that_compiles  # the session plays: its next step compiles
+    try:
+        assert compiling.wait(10)
+        with pytest.raises(EngineCompiling, match="compiling a kernel"):
+            session.set_params({"swarm.v_ref": 3.0})
+    finally:
+        release.set()
+    session._take_step = take_step
+    assert session.set_params({"swarm.v_ref": 3.0}).swarm.v_ref == 3.0  # taken once compiled
 
 
 def test_speed_is_bounded():
