@@ -41,6 +41,11 @@ MAX_AGENTS = 50_000
 """Largest swarm accepted (memory for the neighbour arrays and records stays a few GB)."""
 
 
+INT64_MAX = 2**63 - 1
+"""Largest integer the store (SQLite), the viewer (msgpack) and numpy hold: the ceiling of
+every integer of a configuration (each field has its own, lower bound)."""
+
+
 class ConfigError(ValueError):
     """A configuration problem; the message names the field (``swarm.nb_agents: ...``)."""
 
@@ -118,10 +123,12 @@ class SwarmParams(FrozenModel):
     )
     max_neig: int | None = param(
         10,
-        "Topological cap nn: nearest neighbours kept (None: unlimited)",
+        f"Topological cap nn: nearest neighbours kept, at most {MAX_AGENTS:,} (the largest "
+        "swarm; None: unlimited)",
         title="Most neighbours per drone",
         toggle="Limit the number of neighbours",
         ge=1,
+        le=MAX_AGENTS,
         live=True,
     )
     r_coll: float = param(
@@ -479,6 +486,9 @@ class Config(FrozenModel):
         for name, values in self.plugins.items():
             if name not in known_algorithms():
                 raise ValueError(f"plugins.{name}: no algorithm of that name is registered")
+            unfit = _unfit_number(values, f"plugins.{name}")
+            if unfit is not None:
+                raise ValueError(f"{unfit}: an integer must lie within ±{INT64_MAX:,}")
             model = get_algorithm(name).params_model
             if model is not None:
                 try:
@@ -503,6 +513,24 @@ class Config(FrozenModel):
         if spec.params_model is None:
             return None
         return spec.params_model.model_validate(self.plugins.get(spec.name, {}))
+
+
+def _unfit_number(value: Any, path: str) -> str | None:
+    """The dotted path of the first integer in ``value`` (nested mappings and lists) that 64
+    bits cannot hold, else None. Plug-in parameters are kept as given, whatever their model."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return None if -INT64_MAX - 1 <= value <= INT64_MAX else path
+    if isinstance(value, Mapping):
+        items: Iterable[tuple[Any, Any]] = value.items()
+    elif isinstance(value, list | tuple):
+        items = enumerate(value)
+    else:
+        return None
+    for key, item in items:
+        unfit = _unfit_number(item, f"{path}.{key}")
+        if unfit is not None:
+            return unfit
+    return None
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """The REST API's explicit limits: each is a 4xx naming it, never a 500 and never a hang.
 
-Numbers (sim.dt), steps per run, wall time per run, trajectory response size, streamed
-exports, the store's quota and streamed request bodies.
+Numbers (sim.dt, integers past their bound), steps per run, wall time per run, trajectory
+response size, streamed exports, the store's quota and streamed request bodies.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -34,7 +35,7 @@ from server.live import LiveSession
 from server.runs import RunManager, _Slot, check_limits, execute_run
 from server.settings import Settings
 from server.store import NewRun, RunResult, RunStore, StoreFull, new_run_id
-from sim.config import MAX_AGENTS, ConfigError, load_config, preset_names
+from sim.config import INT64_MAX, MAX_AGENTS, ConfigError, load_config, preset_names
 from sim.metrics import METRIC_NAMES
 from sim.mission import load_mission
 from sim.record import RunRecord
@@ -152,6 +153,67 @@ def test_counting_steps_never_overflows(dt):
 def test_a_microsecond_step_stays_valid():
     config = load_config(None, {"sim.dt": 1e-6})
     assert config.sim.n_steps == 120_000_000 and config.sim.steps_per_sample == 100_000
+
+
+def integer_queries(document: dict[str, Any]) -> list[tuple[str, str, str, int | None]]:
+    """(method, path, name, maximum) of every integer query parameter of an OpenAPI document."""
+    found = []
+    for path, methods in document["paths"].items():
+        for method, operation in methods.items():
+            for parameter in operation.get("parameters", []):
+                schema = parameter.get("schema", {})
+                if any(o.get("type") == "integer" for o in schema.get("anyOf", [schema])):
+                    maximum = next(
+                        (o["maximum"] for o in schema.get("anyOf", [schema]) if "maximum" in o),
+                        None,
+                    )
+                    found.append((method, path, parameter["name"], maximum))
+    return found
+
+
+@pytest.fixture
+def live_client(tmp_path, live_session):
+    with TestClient(create_app(make_settings(tmp_path), live=live_session)) as client:
+        yield client
+
+
+def test_every_integer_query_takes_its_maximum_and_refuses_one_more(live_client):
+    queries = integer_queries(live_client.app.openapi())
+    assert {("get", "/api/runs", "limit"), ("post", "/api/live/step", "n")} <= {
+        (method, path, name) for method, path, name, _ in queries
+    }
+    for method, path, name, maximum in queries:
+        assert maximum is not None and maximum <= INT64_MAX, (path, name)
+        url = re.sub(r"\{\w+\}", "no-such-run", path)
+        at_bound = live_client.request(method, url, params={name: maximum})
+        assert at_bound.status_code != 422, (path, name, at_bound.text)
+        entry = only_error(live_client.request(method, url, params={name: maximum + 1}))
+        assert entry["loc"] == ["query", name], (path, entry)
+
+
+def test_a_live_integer_past_its_bound_is_a_422_and_the_value_in_force_stays(live_client):
+    huge = {"changes": {"swarm.max_neig": 2**64}}
+    entry = only_error(live_client.patch("/api/live/params", json=huge))
+    assert entry["field"] == "changes.swarm.max_neig" and f"{MAX_AGENTS}" in entry["msg"]
+    assert live_client.get("/api/live").json()["config"]["swarm"]["max_neig"] == 10
+    largest = {"changes": {"swarm.max_neig": MAX_AGENTS}}
+    answer = live_client.patch("/api/live/params", json=largest)
+    assert answer.status_code == 200, answer.text
+    assert answer.json()["config"]["swarm"]["max_neig"] == MAX_AGENTS
+    restart = {"overrides": {"swarm.max_neig": 10**30}}
+    entry = only_error(live_client.post("/api/live/restart", json=restart))
+    assert entry["field"] == "overrides.swarm.max_neig"
+
+
+def test_a_run_with_an_integer_past_its_bound_is_a_422_and_stores_nothing(tmp_path):
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        body = {"preset": "classroom", "overrides": {"sim.seed": 2**32}}
+        entry = only_error(client.post("/api/runs", json=body))
+        assert entry["loc"] == ["body", "overrides", "sim.seed"]
+        body = {"config": {"swarm": {"max_neig": 2**63}}}
+        entry = only_error(client.post("/api/runs", json=body))
+        assert entry["loc"] == ["body", "config", "swarm", "max_neig"]
+        assert client.get("/api/runs").json()["total"] == 0
 
 
 # ------------------------------------------------------------------------------ steps
