@@ -20,9 +20,13 @@ from pydantic import BaseModel, ConfigDict, Field
 
 
 class FrozenModel(BaseModel):
-    """Base of every parameter model: immutable, and unknown keys are an error."""
+    """Base of every parameter model: immutable, unknown keys are an error, and every float
+    (in tuples and lists too) is finite: NaN and the infinities, which JSON cannot carry and
+    ``1e309`` becomes, are refused. A field with no limit takes None for "unlimited"."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False
+    )
 
 
 def param(

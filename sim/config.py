@@ -239,13 +239,6 @@ class SwarmParams(FrozenModel):
             raise ValueError("u_ref must be a finite, non-zero vector")
         return (value[0] / norm, value[1] / norm, value[2] / norm)
 
-    @field_validator("u_ref", "x_goal", "init_corner")
-    @classmethod
-    def _finite(cls, value: Vector3 | None) -> Vector3 | None:
-        if value is not None and not all(math.isfinite(c) for c in value):
-            raise ValueError("components must be finite numbers")
-        return value
-
     @model_validator(mode="after")
     def _consistent(self) -> SwarmParams:
         if self.mode == "goal" and self.x_goal is None:
@@ -371,8 +364,8 @@ class MapParams(FrozenModel):
             if not low < high:
                 raise ValueError("arena bounds must satisfy low < high on every axis")
         for shape in (*self.cylinders, *self.spheres):
-            if not all(math.isfinite(c) for c in shape) or shape[-1] <= 0:
-                raise ValueError("obstacles need finite coordinates and a positive radius")
+            if shape[-1] <= 0:
+                raise ValueError("obstacles need a positive radius")
         return self
 
 
@@ -488,7 +481,7 @@ class Config(FrozenModel):
                 raise ValueError(f"plugins.{name}: no algorithm of that name is registered")
             unfit = _unfit_number(values, f"plugins.{name}")
             if unfit is not None:
-                raise ValueError(f"{unfit}: an integer must lie within ±{INT64_MAX:,}")
+                raise ValueError(unfit)
             model = get_algorithm(name).params_model
             if model is not None:
                 try:
@@ -516,10 +509,14 @@ class Config(FrozenModel):
 
 
 def _unfit_number(value: Any, path: str) -> str | None:
-    """The dotted path of the first integer in ``value`` (nested mappings and lists) that 64
-    bits cannot hold, else None. Plug-in parameters are kept as given, whatever their model."""
+    """``"dotted.path: reason"`` of the first number in ``value`` (nested mappings and lists)
+    that is not finite or, an integer, that 64 bits cannot hold; else None. Plug-in
+    parameters are kept as given, whatever their model."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return f"{path}: Input should be a finite number"
     if isinstance(value, int) and not isinstance(value, bool):
-        return None if -INT64_MAX - 1 <= value <= INT64_MAX else path
+        fits = -INT64_MAX - 1 <= value <= INT64_MAX
+        return None if fits else f"{path}: an integer must lie within ±{INT64_MAX:,}"
     if isinstance(value, Mapping):
         items: Iterable[tuple[Any, Any]] = value.items()
     elif isinstance(value, list | tuple):

@@ -216,6 +216,33 @@ def test_a_run_with_an_integer_past_its_bound_is_a_422_and_stores_nothing(tmp_pa
         assert client.get("/api/runs").json()["total"] == 0
 
 
+def post_raw(client: TestClient, path: str, body: bytes, method: str = "POST") -> httpx.Response:
+    """``body`` sent as written (a literal such as ``1e309`` kept)."""
+    return client.request(method, path, content=body, headers={"content-type": "application/json"})
+
+
+def test_a_number_that_overflows_to_infinity_is_a_422_and_stores_nothing(tmp_path):
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        body = b'{"preset": "classroom", "overrides": {"sim.end_time": 0.5, "swarm.r_coll": 1e309}}'
+        entry = only_error(post_raw(client, "/api/runs", body))
+        assert entry["loc"] == ["body", "overrides", "swarm.r_coll"]
+        assert entry["msg"] == "Input should be a finite number"
+        body = b'{"config": {"map": {"cylinders": [[0, 0, -1e309]]}}}'
+        entry = only_error(post_raw(client, "/api/runs", body))
+        assert entry["field"] == "config.map.cylinders.0.2"
+        assert client.get("/api/runs").json()["total"] == 0
+
+
+def test_a_live_number_that_overflows_to_infinity_is_a_422(live_client):
+    body = b'{"changes": {"swarm.r_coll": 1e309}}'
+    entry = only_error(post_raw(live_client, "/api/live/params", body, method="PATCH"))
+    assert entry["field"] == "changes.swarm.r_coll" and "finite" in entry["msg"]
+    assert live_client.get("/api/live").json()["config"]["swarm"]["r_coll"] == 0.5
+    body = b'{"overrides": {"sim.sample_period": 1e309}}'
+    entry = only_error(post_raw(live_client, "/api/live/restart", body))
+    assert entry["field"] == "overrides.sim.sample_period"
+
+
 # ------------------------------------------------------------------------------ steps
 
 

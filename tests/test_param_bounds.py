@@ -6,6 +6,8 @@ their sections and the sections' sections), so that a field added later is check
 
 from __future__ import annotations
 
+import math
+import types
 import typing
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -136,3 +138,35 @@ def test_a_plugin_integer_past_64_bits_is_refused_naming_it(modelless_plugin):
     assert fits.plugins[modelless_plugin]["k"][0] == INT64_MAX
     with pytest.raises(ConfigError, match=r"^plugins\.bare_plugin\.k\.1: an integer must"):
         validate_config({"plugins": {modelless_plugin: {"k": [1, INT64_MAX + 1]}}})
+
+
+def test_a_plugin_number_that_is_not_finite_is_refused_naming_it(modelless_plugin):
+    with pytest.raises(ConfigError, match=r"^plugins\.bare_plugin\.gain: .*finite"):
+        validate_config({"plugins": {modelless_plugin: {"gain": math.inf}}})
+
+
+def poisoned(annotation: Any, bad: float) -> Any:
+    """A value of type ``annotation`` (a float, or tuples and lists of floats) whose every
+    float is ``bad``."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin is typing.Annotated:
+        return poisoned(args[0], bad)
+    if origin in (typing.Union, types.UnionType):
+        return poisoned(next(a for a in args if a is not type(None)), bad)
+    if origin is tuple:
+        items = args[:1] * 3 if args[-1:] == (Ellipsis,) else args
+        return [poisoned(item, bad) for item in items]
+    if origin is list:
+        return [poisoned(args[0], bad)]
+    assert annotation is float, annotation
+    return bad
+
+
+@pytest.mark.parametrize("bad", [math.inf, -math.inf, math.nan], ids=["inf", "-inf", "nan"])
+@pytest.mark.parametrize(("root", "path", "info"), FLOAT_FIELDS, ids=ids(FLOAT_FIELDS))
+def test_every_float_refuses_what_is_not_finite(root, path, info, bad):
+    with pytest.raises(ConfigError) as refused:
+        ROOTS[root](nested(path, poisoned(info.annotation, bad)))
+    field, _, reason = str(refused.value).splitlines()[0].partition(": ")
+    assert field.split(".")[: len(path)] == list(path), refused.value
+    assert "finite number" in reason, refused.value

@@ -179,9 +179,9 @@ class MissionParams(FrozenModel):
         if len(value) < 2:
             raise ValueError(f"needs at least 2 waypoints (got {len(value)})")
         for k, row in enumerate(value):
-            if not 3 <= len(row) <= 5 or not all(math.isfinite(c) for c in row):
+            if not 3 <= len(row) <= 5:
                 raise ValueError(
-                    f"waypoint {k}: expected 3 to 5 finite numbers (n, e, d, χ, Va), got {row}"
+                    f"waypoint {k}: expected 3 to 5 numbers (n, e, d, χ, Va), got {row}"
                 )
             if len(row) == 5 and row[4] <= 0:
                 raise ValueError(f"waypoint {k}: the airspeed must be positive")
@@ -190,8 +190,8 @@ class MissionParams(FrozenModel):
     @field_validator("line_direction")
     @classmethod
     def _direction(cls, value: Vector3) -> Vector3:
-        if math.hypot(value[0], value[1]) < 1e-9 or not all(math.isfinite(c) for c in value):
-            raise ValueError("needs a finite, non-zero horizontal component")
+        if math.hypot(value[0], value[1]) < 1e-9:
+            raise ValueError("needs a non-zero horizontal component")
         return value
 
 
