@@ -622,3 +622,44 @@ def test_a_chunked_body_past_the_limit_is_413_on_uvicorn(tmp_path):
     assert response.status_code == 413
     assert response.json()["detail"] == "request body larger than 1000000 bytes"
     assert sum(sent) < 50_000_000  # the server stopped reading
+
+
+def nested_lists(depth: int) -> bytes:
+    return b"[" * depth + b"]" * depth
+
+
+@pytest.mark.parametrize(
+    ("body", "reason"),
+    [
+        (b"[" * 100_000, "nests deeper than 64 levels"),
+        (b'{"preset": "classroom", "title": "caf\xe9"}', "not UTF-8 text: invalid"),
+    ],
+    ids=["nested-100000", "latin-1"],
+)
+def test_a_body_that_is_no_json_text_is_a_422_naming_the_body(tmp_path, body, reason):
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        for method, path in (("POST", "/api/runs"), ("PATCH", "/api/live/params")):
+            entry = only_error(post_raw(client, path, body, method=method))
+            assert entry["loc"] == ["body"] and entry["field"] == "", entry
+            assert reason in entry["msg"], entry
+        assert client.get("/api/health").status_code == 200
+
+
+def test_a_body_nested_to_the_limit_is_read_and_one_more_level_is_refused(tmp_path):
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        at_limit = b'{"overrides": {"title": ' + nested_lists(62) + b"}}"  # 2 + 62 levels
+        entry = only_error(post_raw(client, "/api/runs", at_limit))
+        assert entry["loc"] == ["body", "overrides", "title"]  # read: a list is no title
+        past = b'{"overrides": {"title": ' + nested_lists(63) + b"}}"
+        assert only_error(post_raw(client, "/api/runs", past))["loc"] == ["body"]
+
+
+def test_a_deeply_nested_body_is_a_422_on_uvicorn(tmp_path):
+    app = create_app(make_settings(tmp_path))
+    with RunningServer(app) as running, httpx.Client(base_url=running.url, timeout=30) as client:
+        body = b'{"overrides": {"title": ' + b"[" * 900_000 + b"}}"
+        response = client.post(
+            "/api/runs", content=body, headers={"content-type": "application/json"}
+        )
+        assert response.status_code == 422 and response.json()["detail"][0]["loc"] == ["body"]
+        assert client.get("/api/health").status_code == 200

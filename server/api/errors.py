@@ -1,5 +1,8 @@
 """Error answers: every bad input is a 422 naming the field and the reason, never a 500.
 
+A body that is not JSON at all (malformed, not UTF-8, nested deeper than
+:data:`MAX_JSON_DEPTH`) is a 422 too, its problem's ``loc`` the body.
+
 A store past its quota (:class:`~server.store.StoreFull`, from any route) is a 507 whose
 ``detail`` gives the quota, the current size and the runs to delete. Every other error's body
 is ``{"detail": "..."}`` (:class:`~server.api.schemas.ErrorBody`); :func:`error_response`
@@ -20,7 +23,7 @@ import re
 from collections.abc import Callable, Coroutine, Mapping, Sequence
 from typing import Any
 
-from fastapi import FastAPI, Request, Response
+from fastapi import FastAPI, HTTPException, Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.routing import APIRoute
@@ -73,16 +76,63 @@ def series_names(values: list[str] | None) -> list[str]:
     return names
 
 
+MAX_JSON_DEPTH = 64
+"""Deepest nesting of arrays and objects in a request body (a configuration needs 5)."""
+
+
+class UnreadableBody(HTTPException):
+    """A request body that cannot be read as JSON at all (not UTF-8, nested too deeply): a
+    422 whose one problem names the body, ``loc: ["body"]``.
+
+    An HTTPException, since FastAPI turns any other error of reading a body into a 400.
+    """
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(422, reason)
+
+
 def _reject_constant(name: str) -> Any:
     raise json.JSONDecodeError(f"{name} is not a valid JSON number", name, 0)
 
 
+def _nested_deeper_than(data: Any, limit: int) -> bool:
+    """Whether arrays and objects nest more than ``limit`` levels in ``data`` (no recursion)."""
+    pending = [(data, 1)]
+    while pending:
+        node, depth = pending.pop()
+        if isinstance(node, dict | list):
+            if depth > limit:
+                return True
+            children = node.values() if isinstance(node, dict) else node
+            pending.extend((child, depth + 1) for child in children)
+    return False
+
+
+def read_json_body(body: bytes) -> Any:
+    """A request body as JSON: UTF-8, no NaN or infinities, nested at most MAX_JSON_DEPTH
+    levels. :class:`UnreadableBody` for text that is not UTF-8 or nests too deeply (the
+    parser gives up with a RecursionError long before the stack could overflow);
+    ``json.JSONDecodeError`` for malformed JSON."""
+    too_deep = UnreadableBody(f"the JSON body nests deeper than {MAX_JSON_DEPTH} levels")
+    try:
+        data = json.loads(body, parse_constant=_reject_constant)
+    except UnicodeDecodeError as err:
+        raise UnreadableBody(
+            f"the body is not UTF-8 text: {err.reason} at byte {err.start}"
+        ) from None
+    except RecursionError:
+        raise too_deep from None
+    if _nested_deeper_than(data, MAX_JSON_DEPTH):
+        raise too_deep
+    return data
+
+
 class _StrictJSONRequest(Request):
-    """A request whose JSON body may not hold NaN, Infinity or -Infinity."""
+    """A request whose JSON body is read by :func:`read_json_body`."""
 
     async def json(self) -> Any:
         if not hasattr(self, "_json"):
-            self._json = json.loads(await self.body(), parse_constant=_reject_constant)
+            self._json = read_json_body(await self.body())
         return self._json
 
 
@@ -147,6 +197,12 @@ async def _validation_handler(request: Request, exc: Exception) -> JSONResponse:
     return JSONResponse({"detail": detail}, status_code=422)
 
 
+async def _unreadable_body_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, UnreadableBody)
+    problem = {"loc": ["body"], "field": "", "msg": exc.detail, "type": "json_invalid"}
+    return JSONResponse({"detail": [problem]}, status_code=422)
+
+
 async def _store_full_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StoreFull)
     return JSONResponse({"detail": str(exc)}, status_code=507)
@@ -162,6 +218,7 @@ def install_error_handlers(app: FastAPI) -> None:
     anything unexpected. The OpenAPI schema documents the 422 body and the 413 of the body
     limit (:func:`document_errors`)."""
     app.add_exception_handler(RequestValidationError, _validation_handler)
+    app.add_exception_handler(UnreadableBody, _unreadable_body_handler)
     app.add_exception_handler(StoreFull, _store_full_handler)
     app.add_exception_handler(Exception, _unexpected_handler)
     extend_openapi(
