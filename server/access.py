@@ -6,7 +6,9 @@ loopback address with no token, the single local user is the presenter. An expos
 
 Who may join as audience (``audience``): ``anyone``; ``code``, the holders of the join code;
 ``nobody``. The audience watches the live scene and reads what is published (the run list, a
-run, its metrics, the live status); it never changes the live simulation or writes to the store.
+run, its metrics, the live status); it never changes the live simulation or writes to the store,
+nor reads the API's documentation (``/docs``, ``/redoc``, ``/openapi.json``): that is the
+presenter's, open only when the server is (loopback, no token).
 
 Credentials travel as ``Authorization: Bearer <token>``, as the cookies :data:`TOKEN_COOKIE`
 and :data:`JOIN_COOKIE`, or once in a URL (``?token=...``, ``?join=...``), which each port
@@ -37,6 +39,7 @@ AudienceMode = Literal["anyone", "code", "nobody"]
 TOKEN_COOKIE = "swarmlab_token"
 JOIN_COOKIE = "swarmlab_join"
 LOOPBACK_NAMES = frozenset(("localhost", "127.0.0.1", "::1"))
+AUDIENCE_REFUSED = "the audience may only read published runs: this needs the token"
 JOIN_ALPHABET = "ABCDEFGHJKLMNPQRSTUVWXYZ23456789"
 """Join-code letters: no 0/O or 1/I, so a code read off a projector is typed right."""
 
@@ -181,6 +184,14 @@ class AccessPolicy:
         if _same(credentials.join.upper(), self.join_code.upper()):
             return Decision("audience")
         return Decision(None, 403, "wrong join code")
+
+    def admit(self, credentials: Credentials, *, published: bool) -> Decision:
+        """The decision on one resource: the presenter may use everything; the audience only
+        what is ``published`` (else 403); anyone else gets the refusal of :meth:`decide`."""
+        decision = self.decide(credentials)
+        if decision.role == "audience" and not published:
+            return Decision(None, 403, AUDIENCE_REFUSED)
+        return decision
 
     def host_allowed(self, host_header: str | None) -> bool:
         """Whether a ``Host`` header names this server (missing: a non-HTTP/1.1 client)."""

@@ -201,7 +201,8 @@ def guarded_server(tmp_path_factory):
 
 
 def test_the_server_serves_the_document_under_test(guarded_server):
-    assert httpx.get(f"{guarded_server.url}/openapi.json").json() == DOCUMENT
+    presenter = {"Authorization": f"Bearer {TOKEN}"}
+    assert httpx.get(f"{guarded_server.url}/openapi.json", headers=presenter).json() == DOCUMENT
     labels = {operation.ok().label for operation in audience.get_all_operations()}
     assert labels == set(PUBLISHED)
     assert labels == {
@@ -250,9 +251,12 @@ def test_the_links_between_operations_hold(guarded_server):
 
 
 def openapi_of(tmp_path: Path, **changes) -> dict[str, Any]:
+    """The OpenAPI document of a server with ``changes``, read as its presenter."""
     settings = Settings(db_path=tmp_path / "runs.sqlite3", workers=1, **changes)
+    token = changes.get("api_token")
+    presenter = {"Authorization": f"Bearer {token}"} if token else {}
     with TestClient(create_app(settings)) as client:
-        return client.get("/openapi.json").json()
+        return client.get("/openapi.json", headers=presenter).json()
 
 
 def test_a_loopback_server_without_a_token_asks_for_no_credential(tmp_path):

@@ -32,6 +32,16 @@ or a full configuration, follow it, read its metric series and trajectory, expor
 steer the live simulation of the 3D viewer. The dashboard is served at `/`."""
 
 
+DOCS_URL = "/docs"
+REDOC_URL = "/redoc"
+
+
+def documentation_paths(app: FastAPI) -> list[str]:
+    """The pages of the API's documentation and its OpenAPI document (the presenter's)."""
+    paths = (app.openapi_url, DOCS_URL, REDOC_URL, app.swagger_ui_oauth2_redirect_url)
+    return [path for path in paths if path]
+
+
 def create_app(
     settings: Settings | None = None,
     *,
@@ -75,6 +85,8 @@ def create_app(
         description=DESCRIPTION,
         lifespan=lifespan,
         favicon_url="/favicon.svg",
+        docs_url=DOCS_URL,
+        redoc_url=REDOC_URL,
     )
     app.state.settings = settings
     app.state.policy = policy
@@ -95,7 +107,12 @@ def create_app(
             allow_headers=["Authorization", "Content-Type"],
         )
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
-    app.add_middleware(GuardMiddleware, policy=policy, origins=settings.cors_origins)
+    app.add_middleware(
+        GuardMiddleware,
+        policy=policy,
+        origins=settings.cors_origins,
+        presenter_paths=documentation_paths(app),
+    )
     app.add_middleware(AccessLogMiddleware)
     if settings.web_dir.is_dir():
         app.mount("/", StaticFiles(directory=settings.web_dir, html=True), name="dashboard")

@@ -6,7 +6,9 @@ state-changing request from a foreign ``Origin`` is a 403 and one with a form or
 415 (the JSON endpoints take JSON only), so that no other site can drive the server through a
 visitor's browser, token or not; a method that an ``/api/`` path does not take is a 405 with
 ``Allow``. :func:`authorize` is the routes' dependency: the presenter may call everything, the
-audience only the endpoints marked :func:`published`.
+audience only the endpoints marked :func:`published`. The API's documentation (``/docs``,
+``/redoc``, ``/openapi.json``: the middleware's ``presenter_paths``) is the presenter's too,
+open only on an open (loopback, no token) server.
 
 :func:`document_access` writes the same model into the OpenAPI schema: the security schemes
 (the bearer token, its cookie, the join code's cookie), each operation's requirement under the
@@ -30,6 +32,7 @@ from server.access import (
     AccessPolicy,
     CookieTrade,
     Credentials,
+    Decision,
     carries_credential,
     trade_for_cookie,
 )
@@ -108,30 +111,40 @@ async def authorize(request: Request) -> None:
     """
     policy: AccessPolicy = request.app.state.policy
     credentials = Credentials.from_request(request_headers(request.scope), request.query_params)
-    decision = policy.decide(credentials)
-    if decision.role == "presenter":
-        return
-    if decision.role == "audience":
-        if is_published(request.scope.get("endpoint")):
-            return
-        raise HTTPException(403, "the audience may only read published runs: this needs the token")
-    headers = {"WWW-Authenticate": "Bearer"} if decision.status == 401 else None
-    raise HTTPException(decision.status, decision.reason, headers=headers)
+    published = is_published(request.scope.get("endpoint"))
+    decision = policy.admit(credentials, published=published)
+    if not decision.allowed:
+        raise HTTPException(decision.status, decision.reason, headers=_challenge(decision))
+
+
+def _challenge(decision: Decision) -> dict[str, str] | None:
+    """The ``WWW-Authenticate`` header of a refusal for want of a credential (401)."""
+    return {"WWW-Authenticate": "Bearer"} if decision.status == 401 else None
 
 
 class GuardMiddleware:
-    """Host check, URL credentials traded for cookies, same-origin and JSON-only writes.
+    """Host check, URL credentials traded for cookies, same-origin and JSON-only writes, and
+    the presenter's pages.
 
     Args:
         app: the wrapped application.
         policy: the access model (its hosts and credentials).
         origins: origins trusted besides the server's own (the CORS list).
+        presenter_paths: paths outside the routers only the presenter may read (the API's
+            documentation and its OpenAPI document): open when the policy is.
     """
 
-    def __init__(self, app: ASGIApp, policy: AccessPolicy, origins: Iterable[str] = ()) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        policy: AccessPolicy,
+        origins: Iterable[str] = (),
+        presenter_paths: Iterable[str] = (),
+    ) -> None:
         self.app = app
         self.policy = policy
         self.origins = tuple(origins)
+        self.presenter_paths = frozenset(presenter_paths)
         self._routes: list[Any] | None = None
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
@@ -158,6 +171,13 @@ class GuardMiddleware:
             if not path.startswith("/api/") and carries_credential(query):
                 await _answer_trade(send, trade_for_cookie(self.policy, path, query))
                 return
+            if path in self.presenter_paths and not preflight:
+                credentials = Credentials.from_request(headers, dict(query))
+                decision = self.policy.admit(credentials, published=False)
+                if not decision.allowed:
+                    challenge = _challenge(decision)
+                    await _refuse(send, decision.status, decision.reason, challenge)
+                    return
         else:
             if not self.policy.origin_allowed(headers.get("origin"), host, self.origins):
                 await _refuse(send, 403, "cross-site request refused (foreign Origin)")
