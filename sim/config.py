@@ -41,6 +41,11 @@ MAX_AGENTS = 50_000
 """Largest swarm accepted (memory for the neighbour arrays and records stays a few GB)."""
 
 
+INT64_MAX = 2**63 - 1
+"""Largest integer the store (SQLite), the viewer (msgpack) and numpy hold: the ceiling of
+every integer of a configuration (each field has its own, lower bound)."""
+
+
 class ConfigError(ValueError):
     """A configuration problem; the message names the field (``swarm.nb_agents: ...``)."""
 
@@ -118,10 +123,12 @@ class SwarmParams(FrozenModel):
     )
     max_neig: int | None = param(
         10,
-        "Topological cap nn: nearest neighbours kept (None: unlimited)",
+        f"Topological cap nn: nearest neighbours kept, at most {MAX_AGENTS:,} (the largest "
+        "swarm; None: unlimited)",
         title="Most neighbours per drone",
         toggle="Limit the number of neighbours",
         ge=1,
+        le=MAX_AGENTS,
         live=True,
     )
     r_coll: float = param(
@@ -231,13 +238,6 @@ class SwarmParams(FrozenModel):
         if not math.isfinite(norm) or norm < 1e-9:
             raise ValueError("u_ref must be a finite, non-zero vector")
         return (value[0] / norm, value[1] / norm, value[2] / norm)
-
-    @field_validator("u_ref", "x_goal", "init_corner")
-    @classmethod
-    def _finite(cls, value: Vector3 | None) -> Vector3 | None:
-        if value is not None and not all(math.isfinite(c) for c in value):
-            raise ValueError("components must be finite numbers")
-        return value
 
     @model_validator(mode="after")
     def _consistent(self) -> SwarmParams:
@@ -364,8 +364,8 @@ class MapParams(FrozenModel):
             if not low < high:
                 raise ValueError("arena bounds must satisfy low < high on every axis")
         for shape in (*self.cylinders, *self.spheres):
-            if not all(math.isfinite(c) for c in shape) or shape[-1] <= 0:
-                raise ValueError("obstacles need finite coordinates and a positive radius")
+            if shape[-1] <= 0:
+                raise ValueError("obstacles need a positive radius")
         return self
 
 
@@ -479,6 +479,9 @@ class Config(FrozenModel):
         for name, values in self.plugins.items():
             if name not in known_algorithms():
                 raise ValueError(f"plugins.{name}: no algorithm of that name is registered")
+            unfit = _unfit_number(values, f"plugins.{name}")
+            if unfit is not None:
+                raise ValueError(unfit)
             model = get_algorithm(name).params_model
             if model is not None:
                 try:
@@ -503,6 +506,28 @@ class Config(FrozenModel):
         if spec.params_model is None:
             return None
         return spec.params_model.model_validate(self.plugins.get(spec.name, {}))
+
+
+def _unfit_number(value: Any, path: str) -> str | None:
+    """``"dotted.path: reason"`` of the first number in ``value`` (nested mappings and lists)
+    that is not finite or, an integer, that 64 bits cannot hold; else None. Plug-in
+    parameters are kept as given, whatever their model."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return f"{path}: Input should be a finite number"
+    if isinstance(value, int) and not isinstance(value, bool):
+        fits = -INT64_MAX - 1 <= value <= INT64_MAX
+        return None if fits else f"{path}: an integer must lie within ±{INT64_MAX:,}"
+    if isinstance(value, Mapping):
+        items: Iterable[tuple[Any, Any]] = value.items()
+    elif isinstance(value, list | tuple):
+        items = enumerate(value)
+    else:
+        return None
+    for key, item in items:
+        unfit = _unfit_number(item, f"{path}.{key}")
+        if unfit is not None:
+            return unfit
+    return None
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """The REST API's explicit limits: each is a 4xx naming it, never a 500 and never a hang.
 
-Numbers (sim.dt), steps per run, wall time per run, trajectory response size, streamed
-exports, the store's quota and streamed request bodies.
+Numbers (sim.dt, integers past their bound), steps per run, wall time per run, trajectory
+response size, streamed exports, the store's quota and streamed request bodies.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -34,7 +35,7 @@ from server.live import LiveSession
 from server.runs import RunManager, _Slot, check_limits, execute_run
 from server.settings import Settings
 from server.store import NewRun, RunResult, RunStore, StoreFull, new_run_id
-from sim.config import MAX_AGENTS, ConfigError, load_config, preset_names
+from sim.config import INT64_MAX, MAX_AGENTS, ConfigError, load_config, preset_names
 from sim.metrics import METRIC_NAMES
 from sim.mission import load_mission
 from sim.record import RunRecord
@@ -152,6 +153,94 @@ def test_counting_steps_never_overflows(dt):
 def test_a_microsecond_step_stays_valid():
     config = load_config(None, {"sim.dt": 1e-6})
     assert config.sim.n_steps == 120_000_000 and config.sim.steps_per_sample == 100_000
+
+
+def integer_queries(document: dict[str, Any]) -> list[tuple[str, str, str, int | None]]:
+    """(method, path, name, maximum) of every integer query parameter of an OpenAPI document."""
+    found = []
+    for path, methods in document["paths"].items():
+        for method, operation in methods.items():
+            for parameter in operation.get("parameters", []):
+                schema = parameter.get("schema", {})
+                if any(o.get("type") == "integer" for o in schema.get("anyOf", [schema])):
+                    maximum = next(
+                        (o["maximum"] for o in schema.get("anyOf", [schema]) if "maximum" in o),
+                        None,
+                    )
+                    found.append((method, path, parameter["name"], maximum))
+    return found
+
+
+@pytest.fixture
+def live_client(tmp_path, live_session):
+    with TestClient(create_app(make_settings(tmp_path), live=live_session)) as client:
+        yield client
+
+
+def test_every_integer_query_takes_its_maximum_and_refuses_one_more(live_client):
+    queries = integer_queries(live_client.app.openapi())
+    assert {("get", "/api/runs", "limit"), ("post", "/api/live/step", "n")} <= {
+        (method, path, name) for method, path, name, _ in queries
+    }
+    for method, path, name, maximum in queries:
+        assert maximum is not None and maximum <= INT64_MAX, (path, name)
+        url = re.sub(r"\{\w+\}", "no-such-run", path)
+        at_bound = live_client.request(method, url, params={name: maximum})
+        assert at_bound.status_code != 422, (path, name, at_bound.text)
+        entry = only_error(live_client.request(method, url, params={name: maximum + 1}))
+        assert entry["loc"] == ["query", name], (path, entry)
+
+
+def test_a_live_integer_past_its_bound_is_a_422_and_the_value_in_force_stays(live_client):
+    huge = {"changes": {"swarm.max_neig": 2**64}}
+    entry = only_error(live_client.patch("/api/live/params", json=huge))
+    assert entry["field"] == "changes.swarm.max_neig" and f"{MAX_AGENTS}" in entry["msg"]
+    assert live_client.get("/api/live").json()["config"]["swarm"]["max_neig"] == 10
+    largest = {"changes": {"swarm.max_neig": MAX_AGENTS}}
+    answer = live_client.patch("/api/live/params", json=largest)
+    assert answer.status_code == 200, answer.text
+    assert answer.json()["config"]["swarm"]["max_neig"] == MAX_AGENTS
+    restart = {"overrides": {"swarm.max_neig": 10**30}}
+    entry = only_error(live_client.post("/api/live/restart", json=restart))
+    assert entry["field"] == "overrides.swarm.max_neig"
+
+
+def test_a_run_with_an_integer_past_its_bound_is_a_422_and_stores_nothing(tmp_path):
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        body = {"preset": "classroom", "overrides": {"sim.seed": 2**32}}
+        entry = only_error(client.post("/api/runs", json=body))
+        assert entry["loc"] == ["body", "overrides", "sim.seed"]
+        body = {"config": {"swarm": {"max_neig": 2**63}}}
+        entry = only_error(client.post("/api/runs", json=body))
+        assert entry["loc"] == ["body", "config", "swarm", "max_neig"]
+        assert client.get("/api/runs").json()["total"] == 0
+
+
+def post_raw(client: TestClient, path: str, body: bytes, method: str = "POST") -> httpx.Response:
+    """``body`` sent as written (a literal such as ``1e309`` kept)."""
+    return client.request(method, path, content=body, headers={"content-type": "application/json"})
+
+
+def test_a_number_that_overflows_to_infinity_is_a_422_and_stores_nothing(tmp_path):
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        body = b'{"preset": "classroom", "overrides": {"sim.end_time": 0.5, "swarm.r_coll": 1e309}}'
+        entry = only_error(post_raw(client, "/api/runs", body))
+        assert entry["loc"] == ["body", "overrides", "swarm.r_coll"]
+        assert entry["msg"] == "Input should be a finite number"
+        body = b'{"config": {"map": {"cylinders": [[0, 0, -1e309]]}}}'
+        entry = only_error(post_raw(client, "/api/runs", body))
+        assert entry["field"] == "config.map.cylinders.0.2"
+        assert client.get("/api/runs").json()["total"] == 0
+
+
+def test_a_live_number_that_overflows_to_infinity_is_a_422(live_client):
+    body = b'{"changes": {"swarm.r_coll": 1e309}}'
+    entry = only_error(post_raw(live_client, "/api/live/params", body, method="PATCH"))
+    assert entry["field"] == "changes.swarm.r_coll" and "finite" in entry["msg"]
+    assert live_client.get("/api/live").json()["config"]["swarm"]["r_coll"] == 0.5
+    body = b'{"overrides": {"sim.sample_period": 1e309}}'
+    entry = only_error(post_raw(live_client, "/api/live/restart", body))
+    assert entry["field"] == "overrides.sim.sample_period"
 
 
 # ------------------------------------------------------------------------------ steps
@@ -533,3 +622,44 @@ def test_a_chunked_body_past_the_limit_is_413_on_uvicorn(tmp_path):
     assert response.status_code == 413
     assert response.json()["detail"] == "request body larger than 1000000 bytes"
     assert sum(sent) < 50_000_000  # the server stopped reading
+
+
+def nested_lists(depth: int) -> bytes:
+    return b"[" * depth + b"]" * depth
+
+
+@pytest.mark.parametrize(
+    ("body", "reason"),
+    [
+        (b"[" * 100_000, "nests deeper than 64 levels"),
+        (b'{"preset": "classroom", "title": "caf\xe9"}', "not UTF-8 text: invalid"),
+    ],
+    ids=["nested-100000", "latin-1"],
+)
+def test_a_body_that_is_no_json_text_is_a_422_naming_the_body(tmp_path, body, reason):
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        for method, path in (("POST", "/api/runs"), ("PATCH", "/api/live/params")):
+            entry = only_error(post_raw(client, path, body, method=method))
+            assert entry["loc"] == ["body"] and entry["field"] == "", entry
+            assert reason in entry["msg"], entry
+        assert client.get("/api/health").status_code == 200
+
+
+def test_a_body_nested_to_the_limit_is_read_and_one_more_level_is_refused(tmp_path):
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        at_limit = b'{"overrides": {"title": ' + nested_lists(62) + b"}}"  # 2 + 62 levels
+        entry = only_error(post_raw(client, "/api/runs", at_limit))
+        assert entry["loc"] == ["body", "overrides", "title"]  # read: a list is no title
+        past = b'{"overrides": {"title": ' + nested_lists(63) + b"}}"
+        assert only_error(post_raw(client, "/api/runs", past))["loc"] == ["body"]
+
+
+def test_a_deeply_nested_body_is_a_422_on_uvicorn(tmp_path):
+    app = create_app(make_settings(tmp_path))
+    with RunningServer(app) as running, httpx.Client(base_url=running.url, timeout=30) as client:
+        body = b'{"overrides": {"title": ' + b"[" * 900_000 + b"}}"
+        response = client.post(
+            "/api/runs", content=body, headers={"content-type": "application/json"}
+        )
+        assert response.status_code == 422 and response.json()["detail"][0]["loc"] == ["body"]
+        assert client.get("/api/health").status_code == 200
