@@ -43,9 +43,10 @@ def lan_addresses() -> list[str]:
     return found
 
 
-def presenter_link(base: str, policy: AccessPolicy) -> str:
-    """``base`` (``http://host:port``) with the presenter's token, when one is in force."""
-    return f"{base}/?token={policy.token}" if policy.token else f"{base}/"
+def presenter_link(base: str, policy: AccessPolicy, path: str = "/") -> str:
+    """``base`` (``http://host:port``) and ``path`` with the presenter's token, when one is in
+    force."""
+    return f"{base}{path}?token={policy.token}" if policy.token else f"{base}{path}"
 
 
 def join_link(base: str, policy: AccessPolicy) -> str | None:

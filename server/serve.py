@@ -180,7 +180,7 @@ def access_banner(settings: Settings, policy: AccessPolicy, viewer_port: int | N
     rows = [
         ("3D viewer (presenter)", presenter_link(viewer, policy) if viewer else None),
         ("Dashboard and REST API", presenter_link(api, policy)),
-        ("API documentation", f"{api}/docs"),
+        ("API documentation", presenter_link(api, policy, "/docs")),  # the presenter's
         ("Audience join link", join_link(viewer, policy) if viewer else None),
     ]
     width = max(len(label) for label, _ in rows) + 2

@@ -87,6 +87,7 @@ def test_serve_generates_a_token_and_a_join_code_when_exposed(monkeypatch):
     assert policy.audience == "code" and len(policy.join_code) == 6
     banner = access_banner(settings, policy, 8080)
     assert f"/?token={policy.token}" in banner
+    assert f":8000/docs?token={policy.token}" in banner  # the docs are the presenter's too
     assert f"/?join={policy.join_code}" in banner
     assert f"Join code: {policy.join_code}" in banner
     local = settings_from_args(serve_args())
