@@ -89,11 +89,24 @@ def test_a_websocket_without_credential_or_from_a_foreign_origin_is_refused(
     assert refused.value.response.status_code == status
 
 
-def test_the_private_viser_ports_admit_only_the_gate(guarded):
-    private = f"ws://127.0.0.1:{guarded.server.get_port()}/"
-    with pytest.raises(websockets.exceptions.ConnectionClosed) as closed:
-        asyncio.run(_first_message(private, {}))
-    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+def private_url(stage):
+    return f"ws://127.0.0.1:{stage.server.get_port()}/"
+
+
+@pytest.mark.parametrize("role", ["presenter", "audience"])
+def test_the_private_viser_ports_refuse_a_connection_without_the_gate_secret_at_its_handshake(
+    guarded, role
+):
+    stage = getattr(guarded, role)
+    with pytest.raises(websockets.exceptions.InvalidStatus) as refused:
+        asyncio.run(_first_message(private_url(stage), {}))  # no frame can be sent at all
+    assert refused.value.response.status_code == 403
+    wrong = {gate.GATE_HEADER: "guess"}
+    with pytest.raises(websockets.exceptions.InvalidStatus) as refused:
+        asyncio.run(_first_message(private_url(stage), wrong))
+    assert refused.value.response.status_code == 403
+    page = f"http://127.0.0.1:{stage.server.get_port()}/"
+    assert http_get(page)[0] == 403
 
 
 def client_message(kind, **fields):

@@ -288,24 +288,45 @@ async def _discard(source: ClientConnection) -> None:
 
 
 def admit_gate_only(server: viser.ViserServer, secret: str) -> None:
-    """Close every websocket to ``server`` that does not carry the gate's ``secret``.
+    """Refuse (403, at the opening handshake) every request to ``server`` that does not carry
+    the gate's ``secret``: a connection straight to a private port ends before it can send a
+    single frame, and the page is not served there either (the gate serves its own).
 
-    viser 1.1.1 has no public hook for this: the check reads the upgrade request through its
-    websocket server's connection table (pinned version; ``tests/test_access_viewer.py`` fails
-    if that changes). It runs before viser sends the connection anything.
+    viser 1.1.1 has no public hook for this: the check wraps the ``process_request`` of the
+    websockets server behind viser's port (pinned version; ``tests/test_access_viewer.py``
+    fails if that changes). Call it right after creating ``server``, before its port is told
+    to anyone.
     """
-    websock = server._websock_server
+    websockets_server = _websockets_server(server)
+    serve_page = websockets_server.process_request
     expected = secret.encode()
 
-    async def check(connection: Any) -> None:
-        socket = websock._live_connections.get(connection.client_id)
-        request = getattr(socket, "request", None)
-        given = request.headers.get(GATE_HEADER, "") if request is not None else ""
-        if socket is not None and not hmac.compare_digest(given.encode(), expected):
+    def check(connection: ServerConnection, request: Request) -> Any:
+        given = request.headers.get(GATE_HEADER, "")
+        if not hmac.compare_digest(given.encode(), expected):
             log.warning("refused a connection to a private viewer port (no gate secret)")
-            await socket.close(1008, "connect through the viewer's public port")
+            return _text(connection, 403, "connect through the viewer's public port")
+        return serve_page(connection, request) if serve_page is not None else None
 
-    websock.on_client_connect(check)
+    websockets_server.process_request = check
+
+
+def _websockets_server(server: viser.ViserServer) -> Server:
+    """The websockets server behind ``server``'s port.
+
+    viser keeps it only as a local variable of the coroutine that serves the port, which is
+    read here, on viser's event loop, from that coroutine's frame.
+    """
+
+    async def find() -> Server:
+        for task in asyncio.all_tasks():
+            frame = getattr(task.get_coro(), "cr_frame", None)
+            for value in frame.f_locals.values() if frame is not None else ():
+                if isinstance(value, Server):
+                    return value
+        raise RuntimeError("viser's websocket server not found (has the viser version changed?)")
+
+    return asyncio.run_coroutine_threadsafe(find(), server.get_event_loop()).result(5.0)
 
 
 async def _pump(source: ServerConnection | object, target: ServerConnection | object) -> None:
