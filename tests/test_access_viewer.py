@@ -3,12 +3,18 @@ servers behind it, and what a presenter's and an audience's browser see and can 
 
 import asyncio
 import contextlib
+import logging
 import shutil
+import socket
+import threading
 import urllib.error
 import urllib.request
+from types import SimpleNamespace
 
 import msgspec
 import pytest
+import viser._tunnel
+import viser._viser
 import websockets
 from websockets.asyncio.client import connect
 
@@ -175,6 +181,60 @@ async def _leave_unread(url, headers, arrived, released):
         finally:
             socket.transport.abort()
             await closing
+
+
+@pytest.fixture
+def share_service(monkeypatch):
+    """viser's public share service moved to a loopback listener that counts (and closes) the
+    connections it gets; every tunnel viser starts is recorded, in a thread (not a process)."""
+    listener = socket.create_server(("127.0.0.1", 0))
+    listener.settimeout(0.05)
+    connections: list[tuple[str, int]] = []
+    stop = threading.Event()
+
+    def accept():
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                peer, address = listener.accept()
+                connections.append(address)
+                peer.close()
+
+    thread = threading.Thread(target=accept, daemon=True)
+    thread.start()
+    address = f"127.0.0.1:{listener.getsockname()[1]}"
+    tunnels: list[str] = []
+
+    class LoopbackTunnel(viser._tunnel.ViserTunnel):
+        def __init__(self, share_domain: str, local_port: int) -> None:
+            tunnels.append(share_domain)
+            super().__init__(address, local_port)
+
+    monkeypatch.setattr(viser._tunnel, "_is_multiprocess_ok", lambda: False)
+    monkeypatch.setattr(viser._viser, "ViserTunnel", LoopbackTunnel)
+    yield SimpleNamespace(tunnels=tunnels, connections=connections)
+    stop.set()
+    thread.join()
+    listener.close()
+
+
+SHARE_REQUEST = client_message("ShareUrlRequest")
+
+
+def assert_no_tunnel(viewer, share_service):
+    assert share_service.tunnels == [] and share_service.connections == []
+    assert all(stage.server._share_tunnel is None for stage in viewer.stages)
+
+
+@pytest.mark.parametrize("role", ["presenter", "audience"])
+def test_a_share_request_straight_to_a_private_viser_server_starts_nothing(
+    guarded, share_service, caplog, role
+):
+    refused = lambda: "refused a share-URL request" in caplog.text  # noqa: E731
+    secret = {gate.GATE_HEADER: guarded.gate._secret}  # as if it came through the gate
+    with caplog.at_level(logging.WARNING, logger=gate.__name__):
+        asyncio.run(_send_as(private_url(getattr(guarded, role)), secret, SHARE_REQUEST, refused))
+        assert refused()
+    assert_no_tunnel(guarded, share_service)
 
 
 def test_a_browser_that_leaves_frees_its_viser_client_and_sandbox_at_its_close_frame(

@@ -28,6 +28,7 @@ from typing import Any
 from urllib.parse import parse_qsl, urlsplit
 
 import viser
+import viser._messages as viser_messages
 import websockets
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.asyncio.server import Server, ServerConnection, serve
@@ -309,6 +310,29 @@ def admit_gate_only(server: viser.ViserServer, secret: str) -> None:
         return serve_page(connection, request) if serve_page is not None else None
 
     websockets_server.process_request = check
+
+
+def refuse_share_url(server: viser.ViserServer) -> None:
+    """Refuse viser's share-URL requests on ``server``, and start nothing for them.
+
+    viser 1.1.1 answers a client's ``ShareUrlRequest`` by opening a tunnel from this machine
+    to its public share service (``share.viser.studio``), in a forked process of about
+    150 MB. Its handlers for that message and for ``ShareUrlDisconnect`` are replaced by one
+    that logs the refusal.
+    """
+    connection = server._websock_server
+    for kind in (viser_messages.ShareUrlRequest, viser_messages.ShareUrlDisconnect):
+        connection.unregister_handler(kind)
+        connection.register_handler(kind, _refuse_share)
+
+
+def _refuse_share(client_id: int, message: object) -> None:
+    log.warning(
+        "refused a share-URL request (%s) from viewer client %d: the viewer is served "
+        "on its own ports only",
+        type(message).__name__,
+        client_id,
+    )
 
 
 def _websockets_server(server: viser.ViserServer) -> Server:

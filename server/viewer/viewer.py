@@ -42,7 +42,7 @@ from server.live import LiveSession
 from server.store import StoreFull
 from server.viewer.audience import WATCHING_LABEL, AudiencePanels
 from server.viewer.classroom import ClassroomPanel
-from server.viewer.gate import ViewerGate, admit_gate_only
+from server.viewer.gate import ViewerGate, admit_gate_only, refuse_share_url
 from server.viewer.gui import Gui, build_gui
 from server.viewer.mission import MissionReplay, MissionRunner
 from server.viewer.mission_scene import MissionScene
@@ -87,14 +87,15 @@ class Stage:
     def start(
         cls, label: str, gate_secret: str, rates: StreamRates = PRESENTER, root: str = ""
     ) -> Stage:
-        """A viser server on a private loopback port that admits the gate's relay only, its
-        swarm scene under ``root``.
+        """A viser server on a private loopback port that admits the gate's relay only and
+        opens no share tunnel, its swarm scene under ``root``.
 
         viser's startup banner, which would advertise the private port, is kept off stdout.
         """
         with contextlib.redirect_stdout(io.StringIO()):
             server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
         admit_gate_only(server, gate_secret)
+        refuse_share_url(server)
         server.gui.set_panel_label(label)
         scene = SwarmScene(server, root=root, rates=rates)
         return cls(server, scene, MissionScene(server), rates, Pace(rates.scene_period))
