@@ -183,6 +183,25 @@ async def _leave_unread(url, headers, arrived, released):
             await closing
 
 
+def test_the_gate_relays_camera_and_gui_input_and_drops_the_rest_logging_each_type_once(caplog):
+    messages = gate.ClientMessages()
+    assert messages.admits("audience", CAMERA)
+    assert messages.admits("presenter", client_message("GuiUpdateMessage", uuid="u", updates={}))
+    upload = client_message("FileTransferStartUpload")
+    with caplog.at_level(logging.INFO, logger=gate.__name__):
+        for message in (upload, upload, upload, "a text frame", b"\xc1", msgspec.msgpack.encode(7)):
+            assert not messages.admits("audience", message)
+    assert messages.dropped == {
+        ("audience", "FileTransferStartUpload"),
+        ("audience", "text frame"),
+        ("audience", "undecodable"),
+    }
+    assert caplog.text.count("FileTransferStartUpload") == 1
+    for n in range(200):  # type names are the client's: their record is bounded
+        assert not messages.admits("presenter", client_message(f"Made{n}"))
+    assert len(messages.dropped) == gate.MAX_LOGGED_DROPS
+
+
 @pytest.fixture
 def share_service(monkeypatch):
     """viser's public share service moved to a loopback listener that counts (and closes) the
@@ -225,6 +244,21 @@ def assert_no_tunnel(viewer, share_service):
     assert all(stage.server._share_tunnel is None for stage in viewer.stages)
 
 
+async def _send_first(url, headers, messages, done):
+    """Connect, send ``messages``, then a camera report, and read as a browser does until
+    ``done()`` or 5 s pass: whether ``done()`` turned true while connected."""
+    async with connect(url, subprotocols=[PROTOCOL], additional_headers=headers) as socket:
+        await asyncio.wait_for(socket.recv(), 20)
+        for message in messages:
+            await socket.send(message)
+        await socket.send(CAMERA)
+        end = asyncio.get_running_loop().time() + 5.0
+        while not done() and asyncio.get_running_loop().time() < end:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(socket.recv(), 0.05)
+        return done()
+
+
 @pytest.mark.parametrize("role", ["presenter", "audience"])
 def test_a_share_request_straight_to_a_private_viser_server_starts_nothing(
     guarded, share_service, caplog, role
@@ -234,6 +268,24 @@ def test_a_share_request_straight_to_a_private_viser_server_starts_nothing(
     with caplog.at_level(logging.WARNING, logger=gate.__name__):
         asyncio.run(_send_as(private_url(getattr(guarded, role)), secret, SHARE_REQUEST, refused))
         assert refused()
+    assert_no_tunnel(guarded, share_service)
+
+
+@pytest.mark.parametrize("role", ["presenter", "audience"])
+def test_a_forged_share_request_through_the_gate_is_dropped_and_the_connection_stays_usable(
+    guarded, share_service, caplog, role
+):
+    """The issue's case: 30 requests (28 used to open a tunnel). Each is dropped, logged
+    once; the camera report after them still arrives (viser counts the browser)."""
+    cookie = f"swarmlab_token={TOKEN}" if role == "presenter" else f"swarmlab_join={CODE}"
+    server = getattr(guarded, role).server
+    counted = lambda: len(server.get_clients()) == 1  # noqa: E731
+    headers = {"Origin": guarded.url, "Cookie": cookie}
+    with caplog.at_level(logging.INFO, logger=gate.__name__):
+        sent = _send_first(ws_url(guarded), headers, [SHARE_REQUEST] * 30, counted)
+        assert asyncio.run(sent)
+    assert (role, "ShareUrlRequest") in guarded.gate.messages.dropped
+    assert caplog.text.count("ShareUrlRequest") == 1
     assert_no_tunnel(guarded, share_service)
 
 
@@ -285,6 +337,7 @@ def test_an_audience_page_shows_no_controls_and_the_presenter_page_does(guarded)
             assert wait_for(lambda: not guarded.session.status()["playing"])
         finally:
             browser.close()
+    assert guarded.gate.messages.dropped == set()  # the gate passed all a real browser sent
 
 
 def test_the_class_panel_shows_the_join_link_and_counts_the_audience(guarded):

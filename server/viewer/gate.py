@@ -8,7 +8,8 @@ as the API: the ``Host`` (400), the credentials (401 none, 403 wrong; a ``?token
 (403 unless the page's own). It serves viser's client page itself and relays each admitted
 websocket, frame for frame, to the viser server of the client's role: the presenter's, with
 every control, or the audience's, which has none. A message an audience browser forges can
-therefore reach nothing but the audience's server.
+therefore reach nothing but the audience's server, and of what any browser sends only the
+message types its role needs pass (:data:`RELAYED_MESSAGES`).
 
 The gate runs its own asyncio loop in a daemon thread (``start``/``stop``).
 """
@@ -22,11 +23,13 @@ import hmac
 import http
 import logging
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 from urllib.parse import parse_qsl, urlsplit
 
+import msgspec
 import viser
 import viser._messages as viser_messages
 import websockets
@@ -61,6 +64,69 @@ GATE_HEADER = "X-Swarmlab-Gate"
 header on a websocket, so a page that finds a private port is still turned away)."""
 
 
+RELAYED_MESSAGES: Mapping[Role, frozenset[str]] = MappingProxyType(
+    {
+        "presenter": frozenset({"ViewerCameraMessage", "GuiUpdateMessage"}),
+        "audience": frozenset({"ViewerCameraMessage", "GuiUpdateMessage"}),
+    }
+)
+"""The viser messages the gate relays from a browser of each role; it drops every other.
+
+A browser reports its camera and sends its GUI input (buttons, sliders, fields, dropdowns):
+that is all the panels of either role take, the audience's sandbox panel included. The other
+messages viser's client can send (file uploads, scene clicks and drags, transform controls,
+forms, the command palette, replies to render and local-storage requests, and
+``ShareUrlRequest``, which opens a tunnel to viser's public share service) serve no panel.
+"""
+
+MAX_LOGGED_DROPS = 64
+"""Distinct (role, message type) pairs logged when dropped (the type names come from the
+client, so their number is bounded)."""
+
+
+class _Kind(msgspec.Struct):
+    type: str
+
+
+_read_kind = msgspec.msgpack.Decoder(_Kind).decode
+
+
+def message_kind(message: str | bytes) -> str:
+    """The type name of a viser client message (msgpack with a ``type`` field), or what else
+    it is: ``"text frame"`` or ``"undecodable"``."""
+    if isinstance(message, str):
+        return "text frame"
+    try:
+        return _read_kind(message).type[:80]
+    except (msgspec.DecodeError, msgspec.ValidationError):
+        return "undecodable"
+
+
+class ClientMessages:
+    """The gate's filter of what browsers send: :data:`RELAYED_MESSAGES` by role.
+
+    A dropped message is logged once per role and type (``dropped`` keeps the pairs), not
+    per frame; the connection stays open, so that a browser that sent something the viewer
+    does not take (a newer client, a forged message) goes on working.
+    """
+
+    def __init__(self, relayed: Mapping[Role, frozenset[str]] = RELAYED_MESSAGES) -> None:
+        self._relayed = relayed
+        self.dropped: set[tuple[Role, str]] = set()
+
+    def admits(self, role: Role, message: str | bytes) -> bool:
+        """Whether to relay ``message`` of a browser of ``role`` to viser."""
+        kind = message_kind(message)
+        if kind in self._relayed[role]:
+            return True
+        if (role, kind) not in self.dropped and len(self.dropped) < MAX_LOGGED_DROPS:
+            self.dropped.add((role, kind))
+            log.warning(
+                "viewer gate: dropped %s from a browser of the %s (not relayed)", kind, role
+            )
+        return False
+
+
 def _headers(request: Request) -> dict[str, str]:
     return {name.lower(): value for name, value in request.headers.raw_items()}
 
@@ -89,6 +155,8 @@ class ViewerGate:
         secret: str,
     ) -> None:
         self.policy = policy
+        self.messages = ClientMessages()
+        """What browsers may send on (see :data:`RELAYED_MESSAGES`)."""
         self._secret = secret
         self._host, self._port = host, port
         self._upstream = upstream
@@ -221,7 +289,7 @@ class ViewerGate:
                 ping_interval=None,
                 close_timeout=UPSTREAM_CLOSE_TIMEOUT,
             ) as upstream:
-                await _pipe(client, upstream)
+                await _pipe(client, upstream, lambda message: self.messages.admits(role, message))
                 code = upstream.close_code or client.close_code or 1000
                 reason = upstream.close_reason or ""
                 await _close_discarding(upstream)
@@ -250,10 +318,15 @@ class BrowserConnection(ServerConnection):
             self.close_received.set()
 
 
-async def _pipe(client: ServerConnection, upstream: ClientConnection) -> None:
-    """Relay both ways until either side closes or ``client`` sends its close frame."""
+async def _pipe(
+    client: ServerConnection,
+    upstream: ClientConnection,
+    admits: Callable[[str | bytes], bool],
+) -> None:
+    """Relay both ways, of ``client``'s messages those that ``admits``, until either side
+    closes or ``client`` sends its close frame."""
     tasks = [
-        asyncio.create_task(_pump(client, upstream)),
+        asyncio.create_task(_pump(client, upstream, admits)),
         asyncio.create_task(_pump(upstream, client)),
     ]
     if isinstance(client, BrowserConnection):
@@ -353,11 +426,17 @@ def _websockets_server(server: viser.ViserServer) -> Server:
     return asyncio.run_coroutine_threadsafe(find(), server.get_event_loop()).result(5.0)
 
 
-async def _pump(source: ServerConnection | object, target: ServerConnection | object) -> None:
-    """Forward every message of ``source`` to ``target`` (text as text, binary as binary)."""
+async def _pump(
+    source: ServerConnection | object,
+    target: ServerConnection | object,
+    admits: Callable[[str | bytes], bool] = lambda message: True,
+) -> None:
+    """Forward the messages of ``source`` that ``admits`` to ``target`` (text as text, binary
+    as binary)."""
     try:
         async for message in source:  # type: ignore[attr-defined]
-            await target.send(message)  # type: ignore[attr-defined]
+            if admits(message):
+                await target.send(message)  # type: ignore[attr-defined]
     except websockets.exceptions.ConnectionClosed:
         pass
 
