@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import time
+import urllib.error
+import urllib.request
 from typing import Any
 
 import numpy as np
@@ -56,6 +58,21 @@ def wait_for(predicate: Any, timeout: float = 15.0, poll: float = 0.02) -> bool:
             return True
         time.sleep(poll)
     return False
+
+
+class _NoRedirect(urllib.request.HTTPRedirectHandler):
+    def redirect_request(self, *args: Any, **kwargs: Any) -> None:
+        return None
+
+
+def http_get(url: str, headers: dict[str, str] | None = None) -> tuple[int, Any]:
+    """(status, headers) of a GET that follows no redirect."""
+    opener = urllib.request.build_opener(_NoRedirect)
+    try:
+        with opener.open(urllib.request.Request(url, headers=headers or {})) as answer:
+            return answer.status, answer.headers
+    except urllib.error.HTTPError as err:
+        return err.code, err.headers
 
 
 CHROMIUM = "/usr/bin/chromium"

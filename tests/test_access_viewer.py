@@ -7,8 +7,6 @@ import logging
 import shutil
 import socket
 import threading
-import urllib.error
-import urllib.request
 from types import SimpleNamespace
 
 import msgspec
@@ -22,7 +20,7 @@ from server.access import AccessPolicy
 from server.live import LiveSession
 from server.viewer import Viewer, gate
 from sim.config import load_config
-from tests.helpers import CHROMIUM, launch_chromium, wait_for
+from tests.helpers import CHROMIUM, http_get, launch_chromium, wait_for
 
 TOKEN = "presenter-secret"
 CODE = "ABC234"
@@ -40,21 +38,6 @@ def guarded():
     yield viewer
     viewer.stop()
     session.stop()
-
-
-class _NoRedirect(urllib.request.HTTPRedirectHandler):
-    def redirect_request(self, *args, **kwargs):
-        return None
-
-
-def http_get(url, headers=None):
-    """(status, headers) of a GET that follows no redirect."""
-    opener = urllib.request.build_opener(_NoRedirect)
-    try:
-        with opener.open(urllib.request.Request(url, headers=headers or {})) as answer:
-            return answer.status, answer.headers
-    except urllib.error.HTTPError as err:
-        return err.code, err.headers
 
 
 def test_the_page_needs_a_credential_and_trades_a_url_token_for_a_cookie(guarded):

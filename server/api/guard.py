@@ -30,10 +30,11 @@ from server.access import (
     AccessPolicy,
     CookieTrade,
     Credentials,
+    Decision,
     carries_credential,
     trade_for_cookie,
 )
-from server.api.errors import WRITE_METHODS, extend_openapi
+from server.api.errors import RETRY_AFTER, WRITE_METHODS, extend_openapi
 from server.api.schemas import ErrorBody
 
 SAFE_METHODS = frozenset(("GET", "HEAD", "OPTIONS"))
@@ -100,6 +101,21 @@ def request_headers(scope: Scope) -> dict[str, str]:
     return {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
 
 
+def client_address(scope: Scope) -> str | None:
+    """The address an ASGI request came from (None when the server does not tell)."""
+    client = scope.get("client")
+    return str(client[0]) if client else None
+
+
+def refusal_headers(decision: Decision) -> dict[str, str] | None:
+    """The headers of a refusal: ``WWW-Authenticate`` with a 401, ``Retry-After`` with a 429."""
+    if decision.status == 401:
+        return {"WWW-Authenticate": "Bearer"}
+    if decision.retry_after is not None:
+        return {"Retry-After": str(decision.retry_after)}
+    return None
+
+
 async def authorize(request: Request) -> None:
     """The presenter passes; the audience passes published endpoints; others get 401/403.
 
@@ -108,15 +124,14 @@ async def authorize(request: Request) -> None:
     """
     policy: AccessPolicy = request.app.state.policy
     credentials = Credentials.from_request(request_headers(request.scope), request.query_params)
-    decision = policy.decide(credentials)
+    decision = policy.decide(credentials, client_address(request.scope))
     if decision.role == "presenter":
         return
     if decision.role == "audience":
         if is_published(request.scope.get("endpoint")):
             return
         raise HTTPException(403, "the audience may only read published runs: this needs the token")
-    headers = {"WWW-Authenticate": "Bearer"} if decision.status == 401 else None
-    raise HTTPException(decision.status, decision.reason, headers=headers)
+    raise HTTPException(decision.status, decision.reason, headers=refusal_headers(decision))
 
 
 class GuardMiddleware:
@@ -156,7 +171,8 @@ class GuardMiddleware:
         query = parse_qsl(scope.get("query_string", b"").decode("latin-1"))
         if method in SAFE_METHODS:
             if not path.startswith("/api/") and carries_credential(query):
-                await _answer_trade(send, trade_for_cookie(self.policy, path, query))
+                trade = trade_for_cookie(self.policy, path, query, client_address(scope))
+                await _answer_trade(send, trade)
                 return
         else:
             if not self.policy.origin_allowed(headers.get("origin"), host, self.origins):
@@ -170,9 +186,10 @@ class GuardMiddleware:
 
 
 async def _answer_trade(send: Send, trade: CookieTrade) -> None:
-    """A 303 that sets the cookie, or the trade's 403."""
+    """A 303 that sets the cookie, or the trade's refusal."""
     if trade.set_cookie is None:
-        await _refuse(send, 403, trade.reason)
+        refused = trade.refused
+        await _refuse(send, refused.status, refused.reason, refusal_headers(refused))
         return
     headers = [
         (b"location", trade.location.encode("latin-1")),
@@ -258,7 +275,13 @@ def _refusals(policy: AccessPolicy, published: bool) -> dict[str, dict[str, Any]
     if not published and policy.audience != "nobody":
         wrong += "; or the audience, who may only read published runs: this needs the token"
     answers["403"] = {"description": wrong}
+    answers["429"] = {"description": TOO_MANY_FAILURES, "headers": RETRY_AFTER}
     return answers
+
+
+TOO_MANY_FAILURES = (
+    "Too many wrong tokens or join codes from this client address: retry after Retry-After seconds"
+)
 
 
 def access_schema(
@@ -295,6 +318,10 @@ def access_schema(
                     "application/json)"
                 }
             for code, answer in answers.items():
+                if code in responses and code == "429":  # the endpoint's own 429 comes first
+                    own = responses[code]
+                    own["description"] += f"; or: {answer['description']}"
+                    continue
                 responses.setdefault(code, {**answer, "content": _error_content()})
     return schema
 

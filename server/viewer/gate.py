@@ -2,14 +2,14 @@
 
 viser 1.1.1 serves its page and its websocket on one port with no hook for access control,
 so the viewer runs its viser servers on private loopback ports and this gate listens on the
-public one. For every request it checks, with the same :class:`~server.access.AccessPolicy`
-as the API: the ``Host`` (400), the credentials (401 none, 403 wrong; a ``?token=`` or
-``?join=`` page URL is traded for a cookie by a redirect), and for a websocket the ``Origin``
-(403 unless the page's own). It serves viser's client page itself and relays each admitted
-websocket, frame for frame, to the viser server of the client's role: the presenter's, with
-every control, or the audience's, which has none. A message an audience browser forges can
-therefore reach nothing but the audience's server, and of what any browser sends only the
-message types its role needs pass (:data:`RELAYED_MESSAGES`).
+public one. For every request it checks, with the same :class:`~server.access.AccessPolicy` as
+the API: the ``Host`` (400), the credentials (401 none, 403 wrong; a ``?token=`` or ``?join=``
+page URL is traded for a cookie by a redirect; 429 for an address with too many wrong ones),
+and for a websocket the ``Origin`` (403 unless the page's own). It serves viser's client page
+itself and relays each admitted websocket, frame for frame, to the viser server of the client's
+role: the presenter's, with every control, or the audience's, which has none. A message an
+audience browser forges can therefore reach nothing but the audience's server, and of what any
+browser sends only the message types its role needs pass (:data:`RELAYED_MESSAGES`).
 
 The gate runs its own asyncio loop in a daemon thread (``start``/``stop``).
 """
@@ -213,10 +213,11 @@ class ViewerGate:
 
     # ---------------------------------------------------------------- requests
 
-    def decide(self, request: Request) -> Decision:
-        """The role of a request's credentials (the policy's one check)."""
+    def decide(self, request: Request, client: str | None = None) -> Decision:
+        """The role of a request's credentials (the policy's one check); with ``client``, the
+        request's address, a wrong credential counts against it (once per request)."""
         credentials = Credentials.from_request(_headers(request), dict(_query(request)))
-        return self.policy.decide(credentials)
+        return self.policy.decide(credentials, client)
 
     def _check(self, connection: ServerConnection, request: Request) -> Response | None:
         """Refuse, redirect or serve a page; None lets an admitted websocket handshake go on."""
@@ -225,18 +226,19 @@ class ViewerGate:
         if not self.policy.host_allowed(host):
             return _text(connection, 400, f"unknown host {host!r} (SWARMLAB_ALLOWED_HOSTS)")
         query = _query(request)
+        client = _address(connection)
         websocket = headers.get("upgrade", "").lower() == "websocket"
         if not websocket and carries_credential(query):
-            trade = trade_for_cookie(self.policy, urlsplit(request.path).path, query)
+            trade = trade_for_cookie(self.policy, urlsplit(request.path).path, query, client)
             if trade.set_cookie is None:
-                return _text(connection, 403, trade.reason)
+                return _refusal(connection, trade.refused)
             response = _text(connection, 303, "")
             response.headers["Location"] = trade.location
             response.headers["Set-Cookie"] = trade.set_cookie
             return response
-        decision = self.decide(request)
+        decision = self.decide(request, client)
         if not decision.allowed:
-            return _text(connection, decision.status, decision.reason)
+            return _refusal(connection, decision)
         if websocket:
             if not self.policy.origin_allowed(headers.get("origin"), host):
                 return _text(connection, 403, "cross-site connection refused (foreign Origin)")
@@ -444,6 +446,20 @@ async def _pump(
 def _viser_subprotocol(connection: ServerConnection, offered: list[str]) -> str | None:
     """The client's ``viser-v<version>`` subprotocol (viser checks the version itself)."""
     return next((p for p in offered if p.startswith("viser-v")), None)
+
+
+def _address(connection: ServerConnection) -> str | None:
+    """The address of the client at the other end of ``connection`` (None: unknown)."""
+    peer = connection.remote_address
+    return str(peer[0]) if peer else None
+
+
+def _refusal(connection: ServerConnection, decision: Decision) -> Response:
+    """The answer to a refused request, with ``Retry-After`` for a 429."""
+    response = _text(connection, decision.status, decision.reason)
+    if decision.retry_after is not None:
+        response.headers["Retry-After"] = str(decision.retry_after)
+    return response
 
 
 def _text(connection: ServerConnection, status: int, text: str) -> Response:

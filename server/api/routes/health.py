@@ -4,23 +4,31 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, HTTPException, Request
 
 import sim
 from server.access import AccessPolicy, Credentials
 from server.api.deps import ManagerDep, StoreDep
-from server.api.guard import request_headers
+from server.api.errors import RETRY_AFTER, error_response
+from server.api.guard import TOO_MANY_FAILURES, client_address, refusal_headers, request_headers
 from server.api.schemas import Access, Health
 
 router = APIRouter(prefix="/api", tags=["health"])
 
 
-@router.get("/access", response_model=Access)
+@router.get(
+    "/access",
+    response_model=Access,
+    responses={429: error_response(TOO_MANY_FAILURES, headers=RETRY_AFTER)},
+)
 def access(request: Request) -> dict[str, Any]:
-    """The caller's role under the access model (the dashboard shows or hides its controls)."""
+    """The caller's role under the access model (the dashboard shows or hides its controls);
+    429 for an address with too many wrong credentials (this too tells a right one)."""
     policy: AccessPolicy = request.app.state.policy
     credentials = Credentials.from_request(request_headers(request.scope), request.query_params)
-    decision = policy.decide(credentials)
+    decision = policy.decide(credentials, client_address(request.scope))
+    if decision.status == 429:
+        raise HTTPException(429, decision.reason, headers=refusal_headers(decision))
     return {
         "role": decision.role,
         "audience": policy.audience,
