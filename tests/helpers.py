@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import time
+import urllib.error
+import urllib.request
 from typing import Any
 
 import numpy as np
@@ -67,6 +69,21 @@ def play_for(live: Any, move_clock: Any, seconds: float, *, step: float = 0.1) -
         due = live.status()["time"] + step * live.status()["speed"]
         move_clock(step)
         assert wait_for(lambda due=due: live.status()["time"] >= due - 1e-9), f"not at {due} s"
+
+
+class _NoRedirect(urllib.request.HTTPRedirectHandler):
+    def redirect_request(self, *args: Any, **kwargs: Any) -> None:
+        return None
+
+
+def http_get(url: str, headers: dict[str, str] | None = None) -> tuple[int, Any]:
+    """(status, headers) of a GET that follows no redirect."""
+    opener = urllib.request.build_opener(_NoRedirect)
+    try:
+        with opener.open(urllib.request.Request(url, headers=headers or {})) as answer:
+            return answer.status, answer.headers
+    except urllib.error.HTTPError as err:
+        return err.code, err.headers
 
 
 CHROMIUM = "/usr/bin/chromium"

@@ -3,12 +3,16 @@ servers behind it, and what a presenter's and an audience's browser see and can 
 
 import asyncio
 import contextlib
+import logging
 import shutil
-import urllib.error
-import urllib.request
+import socket
+import threading
+from types import SimpleNamespace
 
 import msgspec
 import pytest
+import viser._tunnel
+import viser._viser
 import websockets
 from websockets.asyncio.client import connect
 
@@ -16,7 +20,7 @@ from server.access import AccessPolicy
 from server.live import LiveSession
 from server.viewer import Viewer, gate
 from sim.config import load_config
-from tests.helpers import CHROMIUM, launch_chromium, wait_for
+from tests.helpers import CHROMIUM, http_get, launch_chromium, wait_for
 
 TOKEN = "presenter-secret"
 CODE = "ABC234"
@@ -34,21 +38,6 @@ def guarded():
     yield viewer
     viewer.stop()
     session.stop()
-
-
-class _NoRedirect(urllib.request.HTTPRedirectHandler):
-    def redirect_request(self, *args, **kwargs):
-        return None
-
-
-def http_get(url, headers=None):
-    """(status, headers) of a GET that follows no redirect."""
-    opener = urllib.request.build_opener(_NoRedirect)
-    try:
-        with opener.open(urllib.request.Request(url, headers=headers or {})) as answer:
-            return answer.status, answer.headers
-    except urllib.error.HTTPError as err:
-        return err.code, err.headers
 
 
 def test_the_page_needs_a_credential_and_trades_a_url_token_for_a_cookie(guarded):
@@ -89,11 +78,24 @@ def test_a_websocket_without_credential_or_from_a_foreign_origin_is_refused(
     assert refused.value.response.status_code == status
 
 
-def test_the_private_viser_ports_admit_only_the_gate(guarded):
-    private = f"ws://127.0.0.1:{guarded.server.get_port()}/"
-    with pytest.raises(websockets.exceptions.ConnectionClosed) as closed:
-        asyncio.run(_first_message(private, {}))
-    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+def private_url(stage):
+    return f"ws://127.0.0.1:{stage.server.get_port()}/"
+
+
+@pytest.mark.parametrize("role", ["presenter", "audience"])
+def test_the_private_viser_ports_refuse_a_connection_without_the_gate_secret_at_its_handshake(
+    guarded, role
+):
+    stage = getattr(guarded, role)
+    with pytest.raises(websockets.exceptions.InvalidStatus) as refused:
+        asyncio.run(_first_message(private_url(stage), {}))  # no frame can be sent at all
+    assert refused.value.response.status_code == 403
+    wrong = {gate.GATE_HEADER: "guess"}
+    with pytest.raises(websockets.exceptions.InvalidStatus) as refused:
+        asyncio.run(_first_message(private_url(stage), wrong))
+    assert refused.value.response.status_code == 403
+    page = f"http://127.0.0.1:{stage.server.get_port()}/"
+    assert http_get(page)[0] == 403
 
 
 def client_message(kind, **fields):
@@ -164,6 +166,112 @@ async def _leave_unread(url, headers, arrived, released):
             await closing
 
 
+def test_the_gate_relays_camera_and_gui_input_and_drops_the_rest_logging_each_type_once(caplog):
+    messages = gate.ClientMessages()
+    assert messages.admits("audience", CAMERA)
+    assert messages.admits("presenter", client_message("GuiUpdateMessage", uuid="u", updates={}))
+    upload = client_message("FileTransferStartUpload")
+    with caplog.at_level(logging.INFO, logger=gate.__name__):
+        for message in (upload, upload, upload, "a text frame", b"\xc1", msgspec.msgpack.encode(7)):
+            assert not messages.admits("audience", message)
+    assert messages.dropped == {
+        ("audience", "FileTransferStartUpload"),
+        ("audience", "text frame"),
+        ("audience", "undecodable"),
+    }
+    assert caplog.text.count("FileTransferStartUpload") == 1
+    for n in range(200):  # type names are the client's: their record is bounded
+        assert not messages.admits("presenter", client_message(f"Made{n}"))
+    assert len(messages.dropped) == gate.MAX_LOGGED_DROPS
+
+
+@pytest.fixture
+def share_service(monkeypatch):
+    """viser's public share service moved to a loopback listener that counts (and closes) the
+    connections it gets; every tunnel viser starts is recorded, in a thread (not a process)."""
+    listener = socket.create_server(("127.0.0.1", 0))
+    listener.settimeout(0.05)
+    connections: list[tuple[str, int]] = []
+    stop = threading.Event()
+
+    def accept():
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                peer, address = listener.accept()
+                connections.append(address)
+                peer.close()
+
+    thread = threading.Thread(target=accept, daemon=True)
+    thread.start()
+    address = f"127.0.0.1:{listener.getsockname()[1]}"
+    tunnels: list[str] = []
+
+    class LoopbackTunnel(viser._tunnel.ViserTunnel):
+        def __init__(self, share_domain: str, local_port: int) -> None:
+            tunnels.append(share_domain)
+            super().__init__(address, local_port)
+
+    monkeypatch.setattr(viser._tunnel, "_is_multiprocess_ok", lambda: False)
+    monkeypatch.setattr(viser._viser, "ViserTunnel", LoopbackTunnel)
+    yield SimpleNamespace(tunnels=tunnels, connections=connections)
+    stop.set()
+    thread.join()
+    listener.close()
+
+
+SHARE_REQUEST = client_message("ShareUrlRequest")
+
+
+def assert_no_tunnel(viewer, share_service):
+    assert share_service.tunnels == [] and share_service.connections == []
+    assert all(stage.server._share_tunnel is None for stage in viewer.stages)
+
+
+async def _send_first(url, headers, messages, done):
+    """Connect, send ``messages``, then a camera report, and read as a browser does until
+    ``done()`` or 5 s pass: whether ``done()`` turned true while connected."""
+    async with connect(url, subprotocols=[PROTOCOL], additional_headers=headers) as socket:
+        await asyncio.wait_for(socket.recv(), 20)
+        for message in messages:
+            await socket.send(message)
+        await socket.send(CAMERA)
+        end = asyncio.get_running_loop().time() + 5.0
+        while not done() and asyncio.get_running_loop().time() < end:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(socket.recv(), 0.05)
+        return done()
+
+
+@pytest.mark.parametrize("role", ["presenter", "audience"])
+def test_a_share_request_straight_to_a_private_viser_server_starts_nothing(
+    guarded, share_service, caplog, role
+):
+    refused = lambda: "refused a share-URL request" in caplog.text  # noqa: E731
+    secret = {gate.GATE_HEADER: guarded.gate._secret}  # as if it came through the gate
+    with caplog.at_level(logging.WARNING, logger=gate.__name__):
+        asyncio.run(_send_as(private_url(getattr(guarded, role)), secret, SHARE_REQUEST, refused))
+        assert refused()
+    assert_no_tunnel(guarded, share_service)
+
+
+@pytest.mark.parametrize("role", ["presenter", "audience"])
+def test_a_forged_share_request_through_the_gate_is_dropped_and_the_connection_stays_usable(
+    guarded, share_service, caplog, role
+):
+    """The issue's case: 30 requests (28 used to open a tunnel). Each is dropped, logged
+    once; the camera report after them still arrives (viser counts the browser)."""
+    cookie = f"swarmlab_token={TOKEN}" if role == "presenter" else f"swarmlab_join={CODE}"
+    server = getattr(guarded, role).server
+    counted = lambda: len(server.get_clients()) == 1  # noqa: E731
+    headers = {"Origin": guarded.url, "Cookie": cookie}
+    with caplog.at_level(logging.INFO, logger=gate.__name__):
+        sent = _send_first(ws_url(guarded), headers, [SHARE_REQUEST] * 30, counted)
+        assert asyncio.run(sent)
+    assert (role, "ShareUrlRequest") in guarded.gate.messages.dropped
+    assert caplog.text.count("ShareUrlRequest") == 1
+    assert_no_tunnel(guarded, share_service)
+
+
 def test_a_browser_that_leaves_frees_its_viser_client_and_sandbox_at_its_close_frame(
     guarded, monkeypatch
 ):
@@ -212,6 +320,7 @@ def test_an_audience_page_shows_no_controls_and_the_presenter_page_does(guarded)
             assert wait_for(lambda: not guarded.session.status()["playing"])
         finally:
             browser.close()
+    assert guarded.gate.messages.dropped == set()  # the gate passed all a real browser sent
 
 
 def test_the_class_panel_shows_the_join_link_and_counts_the_audience(guarded):

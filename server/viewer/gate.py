@@ -2,13 +2,14 @@
 
 viser 1.1.1 serves its page and its websocket on one port with no hook for access control,
 so the viewer runs its viser servers on private loopback ports and this gate listens on the
-public one. For every request it checks, with the same :class:`~server.access.AccessPolicy`
-as the API: the ``Host`` (400), the credentials (401 none, 403 wrong; a ``?token=`` or
-``?join=`` page URL is traded for a cookie by a redirect), and for a websocket the ``Origin``
-(403 unless the page's own). It serves viser's client page itself and relays each admitted
-websocket, frame for frame, to the viser server of the client's role: the presenter's, with
-every control, or the audience's, which has none. A message an audience browser forges can
-therefore reach nothing but the audience's server.
+public one. For every request it checks, with the same :class:`~server.access.AccessPolicy` as
+the API: the ``Host`` (400), the credentials (401 none, 403 wrong; a ``?token=`` or ``?join=``
+page URL is traded for a cookie by a redirect; 429 for an address with too many wrong ones),
+and for a websocket the ``Origin`` (403 unless the page's own). It serves viser's client page
+itself and relays each admitted websocket, frame for frame, to the viser server of the client's
+role: the presenter's, with every control, or the audience's, which has none. A message an
+audience browser forges can therefore reach nothing but the audience's server, and of what any
+browser sends only the message types its role needs pass (:data:`RELAYED_MESSAGES`).
 
 The gate runs its own asyncio loop in a daemon thread (``start``/``stop``).
 """
@@ -22,12 +23,15 @@ import hmac
 import http
 import logging
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 from urllib.parse import parse_qsl, urlsplit
 
+import msgspec
 import viser
+import viser._messages as viser_messages
 import websockets
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.asyncio.server import Server, ServerConnection, serve
@@ -60,6 +64,69 @@ GATE_HEADER = "X-Swarmlab-Gate"
 header on a websocket, so a page that finds a private port is still turned away)."""
 
 
+RELAYED_MESSAGES: Mapping[Role, frozenset[str]] = MappingProxyType(
+    {
+        "presenter": frozenset({"ViewerCameraMessage", "GuiUpdateMessage"}),
+        "audience": frozenset({"ViewerCameraMessage", "GuiUpdateMessage"}),
+    }
+)
+"""The viser messages the gate relays from a browser of each role; it drops every other.
+
+A browser reports its camera and sends its GUI input (buttons, sliders, fields, dropdowns):
+that is all the panels of either role take, the audience's sandbox panel included. The other
+messages viser's client can send (file uploads, scene clicks and drags, transform controls,
+forms, the command palette, replies to render and local-storage requests, and
+``ShareUrlRequest``, which opens a tunnel to viser's public share service) serve no panel.
+"""
+
+MAX_LOGGED_DROPS = 64
+"""Distinct (role, message type) pairs logged when dropped (the type names come from the
+client, so their number is bounded)."""
+
+
+class _Kind(msgspec.Struct):
+    type: str
+
+
+_read_kind = msgspec.msgpack.Decoder(_Kind).decode
+
+
+def message_kind(message: str | bytes) -> str:
+    """The type name of a viser client message (msgpack with a ``type`` field), or what else
+    it is: ``"text frame"`` or ``"undecodable"``."""
+    if isinstance(message, str):
+        return "text frame"
+    try:
+        return _read_kind(message).type[:80]
+    except (msgspec.DecodeError, msgspec.ValidationError):
+        return "undecodable"
+
+
+class ClientMessages:
+    """The gate's filter of what browsers send: :data:`RELAYED_MESSAGES` by role.
+
+    A dropped message is logged once per role and type (``dropped`` keeps the pairs), not
+    per frame; the connection stays open, so that a browser that sent something the viewer
+    does not take (a newer client, a forged message) goes on working.
+    """
+
+    def __init__(self, relayed: Mapping[Role, frozenset[str]] = RELAYED_MESSAGES) -> None:
+        self._relayed = relayed
+        self.dropped: set[tuple[Role, str]] = set()
+
+    def admits(self, role: Role, message: str | bytes) -> bool:
+        """Whether to relay ``message`` of a browser of ``role`` to viser."""
+        kind = message_kind(message)
+        if kind in self._relayed[role]:
+            return True
+        if (role, kind) not in self.dropped and len(self.dropped) < MAX_LOGGED_DROPS:
+            self.dropped.add((role, kind))
+            log.warning(
+                "viewer gate: dropped %s from a browser of the %s (not relayed)", kind, role
+            )
+        return False
+
+
 def _headers(request: Request) -> dict[str, str]:
     return {name.lower(): value for name, value in request.headers.raw_items()}
 
@@ -88,6 +155,8 @@ class ViewerGate:
         secret: str,
     ) -> None:
         self.policy = policy
+        self.messages = ClientMessages()
+        """What browsers may send on (see :data:`RELAYED_MESSAGES`)."""
         self._secret = secret
         self._host, self._port = host, port
         self._upstream = upstream
@@ -144,10 +213,11 @@ class ViewerGate:
 
     # ---------------------------------------------------------------- requests
 
-    def decide(self, request: Request) -> Decision:
-        """The role of a request's credentials (the policy's one check)."""
+    def decide(self, request: Request, client: str | None = None) -> Decision:
+        """The role of a request's credentials (the policy's one check); with ``client``, the
+        request's address, a wrong credential counts against it (once per request)."""
         credentials = Credentials.from_request(_headers(request), dict(_query(request)))
-        return self.policy.decide(credentials)
+        return self.policy.decide(credentials, client)
 
     def _check(self, connection: ServerConnection, request: Request) -> Response | None:
         """Refuse, redirect or serve a page; None lets an admitted websocket handshake go on."""
@@ -156,18 +226,19 @@ class ViewerGate:
         if not self.policy.host_allowed(host):
             return _text(connection, 400, f"unknown host {host!r} (SWARMLAB_ALLOWED_HOSTS)")
         query = _query(request)
+        client = _address(connection)
         websocket = headers.get("upgrade", "").lower() == "websocket"
         if not websocket and carries_credential(query):
-            trade = trade_for_cookie(self.policy, urlsplit(request.path).path, query)
+            trade = trade_for_cookie(self.policy, urlsplit(request.path).path, query, client)
             if trade.set_cookie is None:
-                return _text(connection, 403, trade.reason)
+                return _refusal(connection, trade.refused)
             response = _text(connection, 303, "")
             response.headers["Location"] = trade.location
             response.headers["Set-Cookie"] = trade.set_cookie
             return response
-        decision = self.decide(request)
+        decision = self.decide(request, client)
         if not decision.allowed:
-            return _text(connection, decision.status, decision.reason)
+            return _refusal(connection, decision)
         if websocket:
             if not self.policy.origin_allowed(headers.get("origin"), host):
                 return _text(connection, 403, "cross-site connection refused (foreign Origin)")
@@ -220,7 +291,7 @@ class ViewerGate:
                 ping_interval=None,
                 close_timeout=UPSTREAM_CLOSE_TIMEOUT,
             ) as upstream:
-                await _pipe(client, upstream)
+                await _pipe(client, upstream, lambda message: self.messages.admits(role, message))
                 code = upstream.close_code or client.close_code or 1000
                 reason = upstream.close_reason or ""
                 await _close_discarding(upstream)
@@ -249,10 +320,15 @@ class BrowserConnection(ServerConnection):
             self.close_received.set()
 
 
-async def _pipe(client: ServerConnection, upstream: ClientConnection) -> None:
-    """Relay both ways until either side closes or ``client`` sends its close frame."""
+async def _pipe(
+    client: ServerConnection,
+    upstream: ClientConnection,
+    admits: Callable[[str | bytes], bool],
+) -> None:
+    """Relay both ways, of ``client``'s messages those that ``admits``, until either side
+    closes or ``client`` sends its close frame."""
     tasks = [
-        asyncio.create_task(_pump(client, upstream)),
+        asyncio.create_task(_pump(client, upstream, admits)),
         asyncio.create_task(_pump(upstream, client)),
     ]
     if isinstance(client, BrowserConnection):
@@ -288,31 +364,81 @@ async def _discard(source: ClientConnection) -> None:
 
 
 def admit_gate_only(server: viser.ViserServer, secret: str) -> None:
-    """Close every websocket to ``server`` that does not carry the gate's ``secret``.
+    """Refuse (403, at the opening handshake) every request to ``server`` that does not carry
+    the gate's ``secret``: a connection straight to a private port ends before it can send a
+    single frame, and the page is not served there either (the gate serves its own).
 
-    viser 1.1.1 has no public hook for this: the check reads the upgrade request through its
-    websocket server's connection table (pinned version; ``tests/test_access_viewer.py`` fails
-    if that changes). It runs before viser sends the connection anything.
+    viser 1.1.1 has no public hook for this: the check wraps the ``process_request`` of the
+    websockets server behind viser's port (pinned version; ``tests/test_access_viewer.py``
+    fails if that changes). Call it right after creating ``server``, before its port is told
+    to anyone.
     """
-    websock = server._websock_server
+    websockets_server = _websockets_server(server)
+    serve_page = websockets_server.process_request
     expected = secret.encode()
 
-    async def check(connection: Any) -> None:
-        socket = websock._live_connections.get(connection.client_id)
-        request = getattr(socket, "request", None)
-        given = request.headers.get(GATE_HEADER, "") if request is not None else ""
-        if socket is not None and not hmac.compare_digest(given.encode(), expected):
+    def check(connection: ServerConnection, request: Request) -> Any:
+        given = request.headers.get(GATE_HEADER, "")
+        if not hmac.compare_digest(given.encode(), expected):
             log.warning("refused a connection to a private viewer port (no gate secret)")
-            await socket.close(1008, "connect through the viewer's public port")
+            return _text(connection, 403, "connect through the viewer's public port")
+        return serve_page(connection, request) if serve_page is not None else None
 
-    websock.on_client_connect(check)
+    websockets_server.process_request = check
 
 
-async def _pump(source: ServerConnection | object, target: ServerConnection | object) -> None:
-    """Forward every message of ``source`` to ``target`` (text as text, binary as binary)."""
+def refuse_share_url(server: viser.ViserServer) -> None:
+    """Refuse viser's share-URL requests on ``server``, and start nothing for them.
+
+    viser 1.1.1 answers a client's ``ShareUrlRequest`` by opening a tunnel from this machine
+    to its public share service (``share.viser.studio``), in a forked process of about
+    150 MB. Its handlers for that message and for ``ShareUrlDisconnect`` are replaced by one
+    that logs the refusal.
+    """
+    connection = server._websock_server
+    for kind in (viser_messages.ShareUrlRequest, viser_messages.ShareUrlDisconnect):
+        connection.unregister_handler(kind)
+        connection.register_handler(kind, _refuse_share)
+
+
+def _refuse_share(client_id: int, message: object) -> None:
+    log.warning(
+        "refused a share-URL request (%s) from viewer client %d: the viewer is served "
+        "on its own ports only",
+        type(message).__name__,
+        client_id,
+    )
+
+
+def _websockets_server(server: viser.ViserServer) -> Server:
+    """The websockets server behind ``server``'s port.
+
+    viser keeps it only as a local variable of the coroutine that serves the port, which is
+    read here, on viser's event loop, from that coroutine's frame.
+    """
+
+    async def find() -> Server:
+        for task in asyncio.all_tasks():
+            frame = getattr(task.get_coro(), "cr_frame", None)
+            for value in frame.f_locals.values() if frame is not None else ():
+                if isinstance(value, Server):
+                    return value
+        raise RuntimeError("viser's websocket server not found (has the viser version changed?)")
+
+    return asyncio.run_coroutine_threadsafe(find(), server.get_event_loop()).result(5.0)
+
+
+async def _pump(
+    source: ServerConnection | object,
+    target: ServerConnection | object,
+    admits: Callable[[str | bytes], bool] = lambda message: True,
+) -> None:
+    """Forward the messages of ``source`` that ``admits`` to ``target`` (text as text, binary
+    as binary)."""
     try:
         async for message in source:  # type: ignore[attr-defined]
-            await target.send(message)  # type: ignore[attr-defined]
+            if admits(message):
+                await target.send(message)  # type: ignore[attr-defined]
     except websockets.exceptions.ConnectionClosed:
         pass
 
@@ -320,6 +446,20 @@ async def _pump(source: ServerConnection | object, target: ServerConnection | ob
 def _viser_subprotocol(connection: ServerConnection, offered: list[str]) -> str | None:
     """The client's ``viser-v<version>`` subprotocol (viser checks the version itself)."""
     return next((p for p in offered if p.startswith("viser-v")), None)
+
+
+def _address(connection: ServerConnection) -> str | None:
+    """The address of the client at the other end of ``connection`` (None: unknown)."""
+    peer = connection.remote_address
+    return str(peer[0]) if peer else None
+
+
+def _refusal(connection: ServerConnection, decision: Decision) -> Response:
+    """The answer to a refused request, with ``Retry-After`` for a 429."""
+    response = _text(connection, decision.status, decision.reason)
+    if decision.retry_after is not None:
+        response.headers["Retry-After"] = str(decision.retry_after)
+    return response
 
 
 def _text(connection: ServerConnection, status: int, text: str) -> Response:
