@@ -342,3 +342,20 @@ def test_a_qr_code_is_whole_modules_with_a_quiet_zone():
     assert (image[:border] == 255).all() and (image[:, -border:] == 255).all()
     modules = image[border:-border:PIXELS_PER_MODULE, border:-border:PIXELS_PER_MODULE, 0]
     assert (modules[:7, 0] == 0).all()  # the finder pattern's dark edge, top left
+
+
+def test_a_share_request_to_a_recording_server_starts_nothing(share_service, caplog):
+    """The short-lived viser server that draws an exported recording refuses it too."""
+    from server.viewer.recording import _recording_server
+
+    server = _recording_server()
+    try:
+        refused = lambda: "refused a share-URL request" in caplog.text  # noqa: E731
+        url = f"ws://127.0.0.1:{server.get_port()}/"
+        with caplog.at_level(logging.WARNING, logger=gate.__name__):
+            asyncio.run(_send_as(url, {}, SHARE_REQUEST, refused))
+            assert refused()
+        assert share_service.tunnels == [] and share_service.connections == []
+        assert server._share_tunnel is None
+    finally:
+        server.stop()

@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import viser
 
+from server.viewer.gate import refuse_share_url
 from server.viewer.mission import MissionReplay
 from server.viewer.mission_scene import MissionScene
 from server.viewer.scene import SceneOptions, SwarmScene
@@ -24,11 +25,19 @@ MAX_FRAMES = 3000
 """Most frames written; longer runs are decimated evenly."""
 
 
+def _recording_server() -> viser.ViserServer:
+    """A viser server on a free loopback port for drawing a recording; like every viser server
+    of this project it opens no share tunnel, whatever a client sends it."""
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    refuse_share_url(server)
+    return server
+
+
 def export_replay(
     replay: Replay, options: SceneOptions, *, fmt: Literal["viser", "html"] = "viser"
 ) -> bytes:
     """The recording of ``replay`` drawn with ``options``, played at the run's own pace."""
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    server = _recording_server()
     try:
         scene = SwarmScene(server)
         scene.build(replay.frame(0))
@@ -47,7 +56,7 @@ def export_mission(
     mission: MissionReplay, options: SceneOptions, *, fmt: Literal["viser", "html"] = "viser"
 ) -> bytes:
     """The recording of a flown ``mission`` (drone, plan, trail, city), at its own pace."""
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    server = _recording_server()
     try:
         scene = MissionScene(server)
         scene.build(mission)
