@@ -175,3 +175,81 @@ def test_order_parameters_count_collisions_and_clusters():
     assert terms["F_speed"] == pytest.approx(0.5)  # halfway up the smooth step
     assert terms["F_disc"] == pytest.approx(0.25)  # F3 at its tolerance
     assert terms["F"] == pytest.approx(np.prod([v for k, v in terms.items() if k != "F"]))
+
+
+def _issue_spec(**changes) -> TuneSpec:
+    """The 4-trial study of one seed, batches of 2, over the reference distance."""
+    issue = {"seeds": [1], "trials": 4, "batch": 2, "sampler_seed": 0}
+    return _spec(**{**issue, "params": {"swarm.d_ref": [8.0, 40.0]}, **changes})
+
+
+def _trial_table(out: Path, spec: TuneSpec) -> list[list[str]]:
+    rows = _rows(out)
+    names = [k for k in rows[0] if k not in ("trial", "state")][: len(spec.objectives())]
+    keys = ["trial", "state", *names, *spec.params]
+    return [[r[k] for k in keys] for r in rows]
+
+
+def _fail_once(monkeypatch, cls, name: str, when) -> list[int]:
+    """Make ``cls.name`` raise once, at the first call for which ``when(*args)`` holds."""
+    original = getattr(cls, name)
+    raised: list[int] = []
+
+    def failing(self, *args, **kwargs):
+        if not raised and when(*args):
+            raised.append(1)
+            raise RuntimeError("interrupted here")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(cls, name, failing)
+    return raised
+
+
+def test_a_study_interrupted_while_asking_resumes_as_an_uninterrupted_one(tmp_path, monkeypatch):
+    import optuna
+
+    spec = _issue_spec()
+    run_tune(spec, tmp_path / "clean", InlineExecutor())
+    with monkeypatch.context() as patch:
+        sampler = optuna.samplers.CmaEsSampler
+        raised = _fail_once(
+            patch, sampler, "sample_relative", lambda _, trial, __: trial.number == 2
+        )
+        with pytest.raises(RuntimeError, match="interrupted here"):
+            run_tune(spec, tmp_path / "resumed", InlineExecutor())
+        assert raised
+    run_tune(spec, tmp_path / "resumed", InlineExecutor())
+    resumed = _trial_table(tmp_path / "resumed", spec)
+    assert all(row[3] for row in resumed)  # every trial has its parameter
+    assert resumed == _trial_table(tmp_path / "clean", spec)
+
+
+SAMPLERS = {
+    "cmaes": {},
+    "tpe": {"sampler": "tpe"},
+    "nsga2": {"sampler": "nsga2", "objective": ["order.mean", "speed_mean.mean"], "trials": 8},
+}
+
+
+@pytest.mark.parametrize("sampler", SAMPLERS)
+def test_a_batch_stored_in_part_is_completed_on_resume(tmp_path, monkeypatch, sampler):
+    """Interrupted between storing two trials of a batch: the missing one is asked again."""
+    import optuna
+
+    spec = _issue_spec(**SAMPLERS[sampler])
+    run_tune(spec, tmp_path / "clean", InlineExecutor())
+    storage = optuna.storages.RDBStorage
+    with monkeypatch.context() as patch:
+        created: list[int] = []
+
+        def count(*args):
+            created.append(1)
+            return len(created) == 4  # trials 0, 1, 2 stored; trial 3 not
+
+        _fail_once(patch, storage, "_create_new_trial", count)
+        with pytest.raises(RuntimeError, match="interrupted here"):
+            run_tune(spec, tmp_path / "resumed", InlineExecutor())
+    resumed = InlineExecutor()
+    run_tune(spec, tmp_path / "resumed", resumed)
+    assert resumed.runs == spec.trials - 2  # from trial 2 on (one seed each)
+    assert _trial_table(tmp_path / "resumed", spec) == _trial_table(tmp_path / "clean", spec)

@@ -6,9 +6,13 @@ per seed, the objective averaged over the seeds. Trials are asked ``batch`` at a
 of a batch execute at once on the executor, and the batch is told in trial order, so the
 trials depend on the sampler seed and the batch size only, never on which worker finished
 first. The sampler is rebuilt for each batch with a seed drawn from (sampler_seed, batch
-index): a study resumed after an interruption asks what it would have asked. On resume, the
-trials of an interrupted batch (left RUNNING in the storage) are evaluated again with their
-stored parameters; finished trials are never repeated.
+index), and a batch is asked in a scratch copy of the study (in memory, holding the trials
+before the batch) before its trials are stored: the parameters of a batch depend only on the
+trials before it and its seed. On resume, the first batch with a trial left to run is asked
+again the same way: the trials of it already stored keep their parameters (they are the ones
+asked again), the missing ones are stored, and only the unfinished trials run. Whatever
+interrupted a study (the sampler, a run, a kill between storing two trials), the resumed study
+equals an uninterrupted one; finished trials are never repeated.
 
 Samplers: ``cmaes`` (CMA-ES from the middle of the ranges), ``tpe``, ``random``, and ``nsga2``
 for several objectives (a Pareto front). After every batch the outputs are rewritten:
@@ -128,8 +132,8 @@ def make_sampler(spec: TuneSpec, seed: int) -> optuna.samplers.BaseSampler:
 
 
 def open_study(spec: TuneSpec, out: Path) -> optuna.Study:
-    """The study in ``out``: a new one (trial 0 = the base enqueued), or the one there if it
-    was made by the same spec (a SpecError otherwise)."""
+    """The study in ``out``: a new one, or the one there if it was made by the same spec (a
+    SpecError otherwise)."""
     out.mkdir(parents=True, exist_ok=True)
     fresh = not (out / DB_FILE).exists()
     directions = ["maximize"] * len(spec.objectives())
@@ -144,7 +148,6 @@ def open_study(spec: TuneSpec, out: Path) -> optuna.Study:
     if fresh or "spec" not in study.user_attrs:
         study.set_user_attr("spec", spec_json)
         study.set_user_attr("version", sim.__version__)
-        study.enqueue_trial(base_values(spec))
     elif study.user_attrs["spec"] != spec_json:
         raise SpecError(f"{out}: holds a study of another spec; choose another --out")
     return study
@@ -173,21 +176,94 @@ def run_tune(
             progress(Progress(len(finished), spec.trials, _best_value(study, finished)))
 
     report()
-    interrupted = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-    if interrupted:
-        _evaluate(spec, study, [t.number for t in interrupted], objectives, executor)
-        write_outputs(spec, study, out)
-        report()
-    while len(study.trials) < spec.trials and not (stop is not None and stop.is_set()):
-        batch_index = len(study.trials) // spec.batch
-        study.sampler = make_sampler(spec, batch_seed(spec.sampler_seed, batch_index))
-        n = min(spec.batch, spec.trials - len(study.trials))
-        numbers = [study.ask(dists).number for _ in range(n)]
-        _evaluate(spec, study, numbers, objectives, executor)
+    while not (stop is not None and stop.is_set()):
+        numbers = pending_batch(spec, study)
+        if numbers is None:
+            break
+        study.sampler = make_sampler(spec, batch_seed(spec.sampler_seed, numbers[0] // spec.batch))
+        ask_batch(spec, study, numbers, dists)
+        finished = {t.number for t in _finished(study)}
+        todo = [n for n in numbers if n not in finished]
+        _evaluate(spec, study, todo, objectives, executor)
         write_outputs(spec, study, out)
         report()
     write_outputs(spec, study, out)
     return study
+
+
+def pending_batch(spec: TuneSpec, study: optuna.Study) -> list[int] | None:
+    """The trial numbers of the first batch with a trial left to run (batch ``k`` holds the
+    trials ``k * batch`` up to the next batch or ``spec.trials``), None when all have run."""
+    finished = {t.number for t in _finished(study)}
+    first = next((n for n in range(spec.trials) if n not in finished), None)
+    if first is None:
+        return None
+    start = first - first % spec.batch
+    return list(range(start, min(start + spec.batch, spec.trials)))
+
+
+def ask_batch(
+    spec: TuneSpec, study: optuna.Study, numbers: list[int], dists: dict[str, BaseDistribution]
+) -> None:
+    """Make the trials ``numbers`` (one batch, in order) exist in the storage with every
+    parameter: asked of ``study.sampler`` in a scratch study holding the trials before the
+    batch (trial 0, the base, enqueued there), then stored; trials of the batch stored
+    already keep what they have and get what they lack."""
+    stored = {t.number: t for t in study.get_trials(deepcopy=False)}
+    if all(n in stored and _asked(stored[n], dists) for n in numbers):
+        return
+    scratch = optuna.create_study(directions=study.directions, sampler=study.sampler)
+    scratch.add_trials([t for t in stored.values() if t.number < numbers[0]])
+    _copy_parent_cache(study, scratch)
+    if numbers[0] == 0:
+        scratch.enqueue_trial(base_values(spec))
+    for _ in numbers:
+        scratch.ask(dists)
+    for asked in scratch.get_trials(deepcopy=False)[numbers[0] :]:
+        if asked.number in stored:
+            _complete(study, stored[asked.number], asked)
+        else:
+            trial_id = study._storage.create_new_trial(study._study_id, template_trial=asked)
+            assert study._storage.get_trial_number_from_id(trial_id) == asked.number
+    _copy_parent_cache(scratch, study)
+
+
+def _copy_parent_cache(source: optuna.Study, target: optuna.Study) -> None:
+    """Copy the parent populations that a genetic sampler (NSGA-II) caches in its study's
+    attributes (as trial ids) from ``source`` to ``target`` where it has none, ids translated
+    through the trial numbers: the scratch study of a batch sees, and leaves, what the stored
+    study would have."""
+    prefix_of = getattr(target.sampler, "_get_parent_cache_key_prefix", None)
+    if prefix_of is None:
+        return
+    prefix = prefix_of()
+    number_of = {t._trial_id: t.number for t in source.get_trials(deepcopy=False)}
+    id_of = {t.number: t._trial_id for t in target.get_trials(deepcopy=False)}
+    present = target._storage.get_study_system_attrs(target._study_id)
+    for key, ids in source._storage.get_study_system_attrs(source._study_id).items():
+        if key.startswith(prefix) and key not in present:
+            translated = [id_of[number_of[i]] for i in ids]
+            target._storage.set_study_system_attr(target._study_id, key, translated)
+
+
+def _asked(trial: FrozenTrial, dists: dict[str, BaseDistribution]) -> bool:
+    """Whether a stored trial was asked to the end: it has every parameter and runs (or ran)."""
+    return trial.state != TrialState.WAITING and set(trial.params) >= set(dists)
+
+
+def _complete(study: optuna.Study, trial: FrozenTrial, asked: FrozenTrial) -> None:
+    """Give a stored trial what the scratch study asked for it and it lacks (parameters, the
+    sampler's attributes), and make it run."""
+    storage, trial_id = study._storage, trial._trial_id
+    for name, value in asked.params.items():
+        if name not in trial.params:
+            dist = asked.distributions[name]
+            storage.set_trial_param(trial_id, name, dist.to_internal_repr(value), dist)
+    for key, value in asked.system_attrs.items():
+        if key not in trial.system_attrs:
+            storage.set_trial_system_attr(trial_id, key, value)
+    if trial.state == TrialState.WAITING:
+        storage.set_trial_state_values(trial_id, TrialState.RUNNING)
 
 
 def _evaluate(
