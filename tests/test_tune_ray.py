@@ -1,5 +1,6 @@
-"""swarmlab tune --ray on a two-node local cluster: both nodes run trials, and the study equals
-a local one with the same sampler seed and batch size.
+"""swarmlab tune --ray: an address where nothing listens fails at once, a lost head ends the
+study with the command that resumes it, and (slow) on a two-node local cluster both nodes run
+trials and the study equals a local one with the same sampler seed and batch size.
 
 The nodes listen on 127.0.0.2 (head) and 127.0.0.3, so that Ray keeps every connection on the
 loopback range; usage statistics are off; each node is one ``ray start --block`` process in
@@ -23,14 +24,15 @@ from pathlib import Path
 
 import pytest
 
-from server.studies.spec import TuneSpec, parse_spec
+from server.cli import main
+from server.studies import cli as study_cli
+from server.studies.executors import ClusterLost, make_executor
+from server.studies.ray_backend import HeadWatch
+from server.studies.spec import SpecError, TuneSpec, parse_spec
 from server.studies.tune import run_tune
 from tests.study_helpers import InlineExecutor, tune_data
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(shutil.which("ray") is None, reason="needs Ray (the cluster extra)"),
-]
+needs_ray = pytest.mark.skipif(shutil.which("ray") is None, reason="needs Ray (the cluster extra)")
 
 ROOT = Path(__file__).resolve().parents[1]
 READY = "block forever"
@@ -118,6 +120,8 @@ def _rows(out: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
+@pytest.mark.slow
+@needs_ray
 def test_a_two_node_cluster_runs_the_trials_of_a_local_study(cluster, tmp_path):
     import ray
 
@@ -141,3 +145,85 @@ def test_a_two_node_cluster_runs_the_trials_of_a_local_study(cluster, tmp_path):
     assert [[r[k] for k in keys] for r in on_ray] == [[r[k] for k in keys] for r in local]
     hosts = {where.split(":")[0] for r in on_ray for where in r["where"].split()}
     assert hosts == {"127.0.0.2", "127.0.0.3"}
+
+
+def _closed_port() -> int:
+    """A loopback port where nothing listens (bound, then released)."""
+    return _free_port("127.0.0.1")
+
+
+def test_an_address_where_nothing_listens_fails_at_once_naming_it(tmp_path, capsys):
+    address = f"127.0.0.1:{_closed_port()}"
+    with pytest.raises(SpecError, match=f"--ray {address}: nothing answers"):
+        make_executor(ray=address)
+    spec_file = tmp_path / "tune.toml"
+    spec_file.write_text(TUNE_TOML)
+    assert main(["tune", str(spec_file), "--out", str(tmp_path / "o"), "--ray", address]) == 2
+    assert f"--ray {address}: nothing answers" in capsys.readouterr().err
+    with pytest.raises(SpecError, match="HOST:PORT"):
+        make_executor(ray="127.0.0.1")
+
+
+def test_the_head_watch_gives_up_after_its_grace_period():
+    now = [0.0]
+    answers = {0: None, 1: "refused", 5: "refused", 11: "refused", 12: None, 13: "refused"}
+    answers.update({22: "refused", 23: "refused"})
+    watch = HeadWatch(
+        "127.0.0.2:1", grace=10, probe=lambda _: answers[now[0]], clock=lambda: now[0]
+    )
+
+    def check_at(t: int) -> None:
+        now[0] = t
+        watch.check()
+
+    for t in (0, 1, 5):  # answers, then silent from t = 1
+        check_at(t)
+    with pytest.raises(ClusterLost, match=r"127\.0\.0\.2:1 has not answered for 10 s"):
+        check_at(11)
+    for t in (12, 13, 22):  # answers again at 12: the silence counts from 13
+        check_at(t)
+    with pytest.raises(ClusterLost):
+        check_at(23)
+
+
+TUNE_TOML = """
+base = "paper_vasarhelyi"
+overrides = { "sim.end_time" = 2, "swarm.nb_agents" = 5 }
+seeds = [1]
+trials = 4
+batch = 2
+[params]
+"swarm.d_ref" = [8.0, 40.0]
+"""
+
+
+class LosesItsCluster(InlineExecutor):
+    """Runs in this process, and loses its cluster after ``lost_after`` runs."""
+
+    def __init__(self, lost_after: int) -> None:
+        super().__init__()
+        self.lost_after = lost_after
+
+    def run(self, configs):
+        for index, result in super().run(configs):
+            if self.runs > self.lost_after:
+                raise ClusterLost("the Ray head at 127.0.0.2:6379 has not answered for 10 s")
+            yield index, result
+
+
+def test_a_lost_cluster_ends_the_study_with_the_command_that_resumes_it(
+    tmp_path, capsys, monkeypatch
+):
+    spec_file = tmp_path / "tune.toml"
+    spec_file.write_text(TUNE_TOML)
+    out = tmp_path / "study"
+    monkeypatch.setattr(study_cli, "_executor", lambda *_: LosesItsCluster(lost_after=2))
+    argv = ["tune", str(spec_file), "--out", str(out), "--ray", "127.0.0.2:6379", "--quiet"]
+    assert main(argv) == study_cli.CLUSTER_LOST
+    err = capsys.readouterr().err
+    assert "127.0.0.2:6379 has not answered" in err
+    command = f"swarmlab tune {spec_file} --out {out} --ray 127.0.0.2:6379 --quiet"
+    assert f"resume it with:\n  {command}\n" in err
+    monkeypatch.setattr(study_cli, "_executor", lambda *_: InlineExecutor())
+    assert main(command.split()[1:]) == 0
+    assert [r["trial"] for r in _rows(out)] == ["0", "1", "2", "3"]

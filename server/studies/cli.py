@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,31 @@ def _executor(args: argparse.Namespace, spec: StudySpec, at_once: int) -> Any:
     return make_executor(ray=args.ray, workers=workers, warm_up=base)
 
 
+CLUSTER_LOST = 4
+"""Exit status of a study that lost its Ray cluster (it is saved; run again to resume)."""
+
+
+def resume_command(args: argparse.Namespace) -> str:
+    """The command line that resumes the study of ``args`` (same spec, folder and options)."""
+    words = ["swarmlab", args.command, str(args.spec), "--out", str(args.out)]
+    if args.ray is not None:
+        words += ["--ray", args.ray]
+    if args.workers is not None:
+        words += ["--workers", str(args.workers)]
+    if args.quiet:
+        words.append("--quiet")
+    return shlex.join(words)
+
+
+def _report_lost(args: argparse.Namespace, err: Exception) -> int:
+    print(
+        f"swarmlab: {err}.\nWhat finished is saved in {args.out}; resume it with:\n"
+        f"  {resume_command(args)}",
+        file=sys.stderr,
+    )
+    return CLUSTER_LOST
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -73,6 +99,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_tune(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from server.studies.executors import ClusterLost
     from server.studies.tune import Progress, best_trials, objective_names, run_tune
 
     spec = load_spec(args.spec, kind="tune")
@@ -93,6 +120,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
         try:
             study = run_tune(spec, args.out, executor, progress=progress)
+        except ClusterLost as err:
+            return _report_lost(args, err)
         finally:
             executor.close()
     names = objective_names(spec)

@@ -41,6 +41,11 @@ WARM_UP_AGENTS = 25
 study of a thousand agents stays short."""
 
 
+class ClusterLost(RuntimeError):
+    """The executor lost the machines that run the study (a Ray head that went away); what the
+    study finished is saved, and running the same command again resumes it."""
+
+
 class Executor(Protocol):
     """Runs configurations somewhere and reports each result as it comes."""
 
