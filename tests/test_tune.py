@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -253,3 +257,61 @@ def test_a_batch_stored_in_part_is_completed_on_resume(tmp_path, monkeypatch, sa
     run_tune(spec, tmp_path / "resumed", resumed)
     assert resumed.runs == spec.trials - 2  # from trial 2 on (one seed each)
     assert _trial_table(tmp_path / "resumed", spec) == _trial_table(tmp_path / "clean", spec)
+
+
+def _children(pid: int) -> dict[int, str]:
+    """The live child processes of ``pid``: pid -> command line."""
+    children = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+            cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            children[int(stat.parent.name)] = cmdline
+    return children
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
+    except OSError:
+        return False
+    return state != "Z"  # a zombie has ended; only its parent's reaping is left
+
+
+def _wait_until(condition, timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < end, f"{what} after {timeout} s"
+        time.sleep(0.1)
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
+def test_the_workers_end_when_swarmlab_tune_is_killed(tmp_path):
+    spec_file = tmp_path / "tune.toml"
+    spec_file.write_text(
+        'base = "paper_vasarhelyi"\n'
+        'overrides = { "sim.end_time" = 2, "swarm.nb_agents" = 5 }\n'
+        "trials = 10000\nbatch = 2\n"
+        '[params]\n"swarm.d_ref" = [8.0, 40.0]\n'
+    )
+    root = Path(__file__).resolve().parents[1]
+    command = [sys.executable, "-m", "server.cli", "tune", str(spec_file)]
+    command += ["--out", str(tmp_path / "out"), "--workers", "2", "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    tune = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        workers: list[int] = []
+
+        def started() -> bool:
+            assert tune.poll() is None, tune.stderr.read().decode() if tune.stderr else ""
+            workers[:] = [p for p, cmd in _children(tune.pid).items() if "spawn_main" in cmd]
+            return len(workers) == 2
+
+        _wait_until(started, 60, "no two workers")
+    finally:
+        tune.kill()
+        tune.wait(timeout=30)
+    _wait_until(lambda: not any(_alive(p) for p in workers), 30, "workers still running")

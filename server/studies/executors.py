@@ -11,7 +11,8 @@ runs a tiny warm-up simulation (:data:`WARM_UP_SECONDS` of :data:`WARM_UP`, or o
 configuration it is given) that loads the compiled kernels, so that neither the import nor
 the loading of the kernels falls in a study's first runs, and the start-up overlaps with what
 the study does before them (opening its storage, asking its first trials). The warm-up leaves
-nothing that a run reads: the results are those of cold workers.
+nothing that a run reads: the results are those of cold workers. A worker ends by itself when
+the process that started it goes (even by ``kill -9``): see :func:`watch_parent`.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import logging
 import multiprocessing
 import os
 import queue
+import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -77,11 +79,35 @@ def warm_up(config: Mapping[str, Any] | None = None) -> None:
         log.warning("warm-up run failed", exc_info=True)
 
 
-def _init_worker(ready: Any, config: Mapping[str, Any] | None) -> None:
-    """A worker runs one simulation at a time on one kernel thread (the study already keeps
-    every core busy with one worker per core); it warms up, then says when it was ready."""
+PARENT_POLL_SECONDS = 0.5
+"""How often a worker checks that the process that started it is still there."""
+
+
+def watch_parent(parent_pid: int, poll: float = PARENT_POLL_SECONDS) -> threading.Thread:
+    """A daemon thread that ends this process (``os._exit``) once its parent is no longer
+    ``parent_pid`` (the parent died and the process was handed to another).
+
+    Linux's parent-death signal (``prctl(PR_SET_PDEATHSIG)``) is not used: it fires when the
+    *thread* that started the process ends, and a study's executor may be made by a thread
+    that ends before the study does."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll)
+        os._exit(1)
+
+    thread = threading.Thread(target=watch, name="watch-parent", daemon=True)
+    thread.start()
+    return thread
+
+
+def _init_worker(ready: Any, config: Mapping[str, Any] | None, parent_pid: int) -> None:
+    """A worker ends with its parent (:func:`watch_parent`), runs one simulation at a time on
+    one kernel thread (the study already keeps every core busy with one worker per core); it
+    warms up, then says when it was ready."""
     from sim.parallel import set_threads
 
+    watch_parent(parent_pid)
     set_threads(1)
     warm_up(config)
     ready.put(time.time())
@@ -110,7 +136,7 @@ class LocalExecutor:
             max_workers=self.workers,
             mp_context=context,
             initializer=_init_worker,
-            initargs=(self._ready, None if warm_up is None else dict(warm_up)),
+            initargs=(self._ready, None if warm_up is None else dict(warm_up), os.getpid()),
         )
         # The pool starts a process for each task submitted while none is idle: one task per
         # worker starts them all now rather than at the study's first runs.
