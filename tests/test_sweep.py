@@ -12,8 +12,9 @@ import pytest
 from server.cli import SUMMARY_SERIES, main
 from server.studies.evaluate import run_one
 from server.studies.spec import SpecError, SweepSpec, parse_spec
+from server.studies.sweep import run_sweep
 from sim.config import load_config
-from tests.study_helpers import TINY
+from tests.study_helpers import TINY, InlineExecutor
 
 SWEEP = """
 base = "paper_vasarhelyi"
@@ -133,3 +134,49 @@ batch = 2
     printed = capsys.readouterr().out
     assert "trial 0 (base)" in printed and "best: trial" in printed
     load_config(out / "best.toml")  # a preset swarmlab run accepts
+
+
+def _sweep_spec(**changes) -> SweepSpec:
+    data = {
+        "base": "paper_vasarhelyi",
+        "overrides": dict(TINY),
+        "seeds": [1, 2],
+        "grid": {"swarm.d_ref": [15, 25, 35]},
+        **changes,
+    }
+    spec = parse_spec(data, kind="sweep")
+    assert isinstance(spec, SweepSpec)
+    return spec
+
+
+def _measured(path: Path) -> list[list[str]]:
+    """results.csv without what depends on the moment (wall time, worker)."""
+    rows = list(csv.reader(path.read_text().splitlines()))
+    keep = [i for i, name in enumerate(rows[0]) if name not in ("wall_seconds", "where")]
+    return [[row[i] for i in keep] for row in rows]
+
+
+def test_an_interrupted_sweep_keeps_its_rows_and_resumes_to_the_same_file(tmp_path):
+    spec = _sweep_spec()
+    run_sweep(spec, tmp_path / "clean", InlineExecutor())
+    out = tmp_path / "resumed"
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, out, InlineExecutor(fail_after=4))
+    written = _rows(out / "results.csv")
+    assert len(written) == 4  # each row written as its run finished
+    with (out / "results.csv").open("a") as handle:
+        handle.write("2,35,1,done,0.5")  # a row cut short by the interruption
+    resumed = InlineExecutor()
+    run_sweep(spec, out, resumed)
+    assert resumed.runs == 6 - 4
+    assert _measured(out / "results.csv") == _measured(tmp_path / "clean" / "results.csv")
+    assert (out / "sweep.png").exists()
+    again = InlineExecutor()
+    run_sweep(spec, out, again)
+    assert again.runs == 0
+
+
+def test_a_sweep_folder_refuses_another_spec_saying_what_differs(tmp_path):
+    run_sweep(_sweep_spec(seeds=[1]), tmp_path, InlineExecutor())
+    with pytest.raises(SpecError, match="grid differs"):
+        run_sweep(_sweep_spec(seeds=[1], grid={"swarm.d_ref": [15]}), tmp_path, InlineExecutor())

@@ -80,6 +80,7 @@ def _report_lost(args: argparse.Namespace, err: Exception) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from server.studies.executors import ClusterLost
     from server.studies.sweep import run_sweep, sweep_runs
 
     spec = load_spec(args.spec, kind="sweep")
@@ -89,6 +90,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     with tqdm(total=total, unit="run", disable=args.quiet, file=sys.stderr, desc="sweep") as bar:
         try:
             run_sweep(spec, args.out, executor, progress=lambda done, _: bar.update(done - bar.n))
+        except ClusterLost as err:
+            return _report_lost(args, err)
         finally:
             executor.close()
     for name in ("results.csv", "sweep.png", "sweep.json"):

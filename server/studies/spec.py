@@ -187,6 +187,14 @@ class TuneSpec(StudySpec):
         return parse_objectives(self.objective)
 
 
+def spec_difference(stored: Mapping[str, Any], given: Mapping[str, Any]) -> str:
+    """Which fields of two specs (as JSON data) differ: ``params, base differ``, or ""."""
+    fields = [k for k in {**stored, **given} if stored.get(k) != given.get(k)]
+    if not fields:
+        return ""
+    return f"{', '.join(fields)} {'differs' if len(fields) == 1 else 'differ'}"
+
+
 def _field(loc: tuple[Any, ...]) -> str:
     parts = []
     for part in loc:

@@ -8,6 +8,12 @@ objective's defaults), ``wall_seconds`` (the simulation loop) and ``where`` (hos
 ``DIR/sweep.png`` shows the chosen ``metric`` (``order.mean``...) against the swept key(s):
 the mean over the seeds with each seed's value as a dot; with two keys one line per value of
 the second; with more, against the configuration's index.
+
+Each row is appended to results.csv (and flushed) as its run finishes, and the finished file
+is rewritten in table order. An interrupted sweep resumes when it runs again on the same
+``--out``: the complete rows there are kept (a line cut short is dropped), only the missing
+runs execute, and the final results.csv is the one an uninterrupted sweep writes. A folder
+holding another spec's sweep (``sweep.json``) is refused unless it has no row yet.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import sim
 from server.cli import SUMMARY_SERIES
 from server.studies.executors import Executor
 from server.studies.objective import TOTALS, Vasarhelyi2018, summary_value
-from server.studies.spec import SweepSpec
+from server.studies.spec import SpecError, SweepSpec, spec_difference
 
 Progress = Callable[[int, int], None]
 """Called as ``progress(runs_done, runs_total)``."""
@@ -83,26 +89,97 @@ def result_row(
 def run_sweep(
     spec: SweepSpec, out: Path, executor: Executor, *, progress: Progress | None = None
 ) -> list[dict[str, Any]]:
-    """Run the sweep, write ``out/results.csv``, ``out/sweep.json`` and ``out/sweep.png``;
-    return the rows in table order (point, then seed)."""
+    """Run (or resume) the sweep, write ``out/results.csv``, ``out/sweep.json`` and
+    ``out/sweep.png``; return the rows in table order (point, then seed)."""
     out.mkdir(parents=True, exist_ok=True)
     runs = sweep_runs(spec)
+    header = columns(spec)
+    kept = read_rows(spec, out)
+    _write_spec(spec, out)
+    rows: list[dict[str, Any] | None] = [kept.get((run[0], run[2])) for run in runs]
+    write_csv(out / RESULTS, header, [row for row in rows if row is not None])
+    todo = [i for i, row in enumerate(rows) if row is None]
     fitness = Vasarhelyi2018().for_base(spec.config_for({}).swarm.v_ref)
-    rows: list[dict[str, Any] | None] = [None] * len(runs)
-    results = executor.run([run[3] for run in runs])
-    for done, (index, result) in enumerate(results, start=1):
-        point, values, seed, _ = runs[index]
-        rows[index] = result_row(spec, point, values, seed, result, fitness)
-        if progress is not None:
-            progress(done, len(runs))
+    done = len(runs) - len(todo)
+    if progress is not None:
+        progress(done, len(runs))
+    with (out / RESULTS).open("a", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=header, extrasaction="ignore")
+        for position, result in executor.run([runs[i][3] for i in todo]):
+            index = todo[position]
+            point, values, seed, _ = runs[index]
+            rows[index] = result_row(spec, point, values, seed, result, fitness)
+            writer.writerow({k: _cell(v) for k, v in rows[index].items()})
+            handle.flush()
+            done += 1
+            if progress is not None:
+                progress(done, len(runs))
     table = [row for row in rows if row is not None]
-    write_csv(out / "results.csv", columns(spec), table)
-    (out / "sweep.json").write_text(
-        json.dumps({"spec": spec.model_dump(mode="json"), "version": sim.__version__}, indent=2),
-        encoding="utf-8",
-    )
+    write_csv(out / RESULTS, header, table)
     plot_sweep(spec, table, out / "sweep.png")
     return table
+
+
+RESULTS = "results.csv"
+
+
+def _write_spec(spec: SweepSpec, out: Path) -> None:
+    data = {"spec": spec.model_dump(mode="json"), "version": sim.__version__}
+    (out / "sweep.json").write_text(json.dumps(data, indent=2), encoding="utf-8")
+
+
+def read_rows(spec: SweepSpec, out: Path) -> dict[tuple[int, int], dict[str, Any]]:
+    """The complete rows of an earlier run of this sweep in ``out``, by (point, seed), as
+    :func:`result_row` makes them; SpecError if ``out`` holds rows of another sweep."""
+    path = out / RESULTS
+    if not path.exists():
+        return {}
+    text = path.read_text("utf-8")
+    lines = text[: text.rfind("\n") + 1]  # a line cut short by the interruption is dropped
+    reader = csv.reader(lines.splitlines())
+    header, body = next(reader, None), list(reader)
+    if not body:
+        return {}
+    stored = json.loads((out / "sweep.json").read_text("utf-8"))["spec"]
+    given = spec.model_dump(mode="json")
+    if stored != given or header != columns(spec):
+        differs = spec_difference(stored, given) or "the columns of results.csv"
+        raise SpecError(f"{out}: holds a sweep of another spec ({differs}); choose another --out")
+    configurations = spec.configurations()
+    rows = {}
+    for cells in body:
+        try:
+            row = _parsed(dict(zip(header, cells, strict=True)))
+        except ValueError:  # not a row this sweep wrote whole
+            continue
+        if 0 <= row["point"] < len(configurations) and row["seed"] in spec.seeds:
+            row.update(configurations[row["point"]])
+            rows[(row["point"], row["seed"])] = row
+    return rows
+
+
+def _parsed(cells: dict[str, str]) -> dict[str, Any]:
+    """A results.csv row read back: integers, floats (an empty cell is NaN) and text."""
+    row: dict[str, Any] = {}
+    for key, text in cells.items():
+        if key in ("point", "seed"):
+            row[key] = int(text)
+        elif key in ("status", "where"):
+            row[key] = text
+        else:
+            row[key] = math.nan if text == "" else _number(text)
+    return row
+
+
+def _number(text: str) -> Any:
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def write_csv(path: Path, header: list[str], rows: list[dict[str, Any]]) -> None:
