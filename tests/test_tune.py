@@ -315,3 +315,23 @@ def test_the_workers_end_when_swarmlab_tune_is_killed(tmp_path):
         tune.kill()
         tune.wait(timeout=30)
     _wait_until(lambda: not any(_alive(p) for p in workers), 30, "workers still running")
+
+
+def test_an_integer_key_given_a_float_range_is_refused_at_once():
+    with pytest.raises(SpecError) as err:
+        _spec(params={"swarm.nb_agents": [10, 40]})
+    message = str(err.value)
+    assert message.startswith('params."swarm.nb_agents": takes whole numbers')
+    assert '"swarm.nb_agents" = { low = 10, high = 40, int = true }' in message
+    _spec(params={"swarm.nb_agents": {"low": 10, "high": 40, "int": True}})  # accepted
+
+
+def test_a_study_folder_without_a_finished_trial_takes_a_corrected_spec(tmp_path):
+    with pytest.raises(KeyboardInterrupt):
+        run_tune(_issue_spec(), tmp_path, InlineExecutor(fail_after=0))
+    corrected = _issue_spec(params={"swarm.d_ref": [10.0, 30.0]})
+    run_tune(corrected, tmp_path, InlineExecutor())
+    run_tune(corrected, tmp_path / "clean", InlineExecutor())
+    assert _trial_table(tmp_path, corrected) == _trial_table(tmp_path / "clean", corrected)
+    with pytest.raises(SpecError, match=r"another spec \(params differs\)"):
+        run_tune(_issue_spec(), tmp_path, InlineExecutor())

@@ -242,8 +242,35 @@ def check_spec(spec: StudySpec) -> None:
                 spec.config_for(values)
             except ConfigError as err:
                 raise SpecError(_prefixed("params", err, values, suffix=f" (at {name})")) from None
+        _check_whole_numbers(spec)
         if spec.trials * len(spec.seeds) > MAX_RUNS:
             raise SpecError(f"trials: {spec.trials * len(spec.seeds)} runs, more than {MAX_RUNS}")
+
+
+def _check_whole_numbers(spec: TuneSpec) -> None:
+    """A float range (no ``int = true``) on a key that takes whole numbers passes at its
+    corners (10.0 is a valid 10) but fails at the first sampled value: try one inside."""
+    corner = {k: _value(r, "low") for k, r in spec.params.items()}
+    for key, rng in spec.params.items():
+        if rng.int:
+            continue
+        inside = _fractional(rng)
+        try:
+            spec.config_for({**corner, key: inside})
+        except ConfigError as err:
+            if "integer" in str(err):
+                raise SpecError(
+                    f'params."{key}": takes whole numbers; give '
+                    f'"{key}" = {{ low = {rng.low:g}, high = {rng.high:g}, int = true }}'
+                ) from None
+            values = {**corner, key: inside}
+            raise SpecError(_prefixed("params", err, values, suffix=f" (at {inside:g})")) from None
+
+
+def _fractional(rng: ParamRange) -> float:
+    """A value inside a float range with a fractional part."""
+    middle = (rng.low + rng.high) / 2
+    return middle if not middle.is_integer() else middle + min(0.5, (rng.high - rng.low) / 4)
 
 
 def _value(rng: ParamRange, corner: str) -> float | int:

@@ -43,7 +43,7 @@ import sim
 from server.studies import toml_out
 from server.studies.executors import Executor
 from server.studies.objective import Objective, Vasarhelyi2018, for_base
-from server.studies.spec import SpecError, TuneSpec
+from server.studies.spec import SpecError, TuneSpec, spec_difference
 from server.studies.sweep import write_csv
 from sim.config import apply_overrides, read_preset
 
@@ -133,24 +133,33 @@ def make_sampler(spec: TuneSpec, seed: int) -> optuna.samplers.BaseSampler:
 
 def open_study(spec: TuneSpec, out: Path) -> optuna.Study:
     """The study in ``out``: a new one, or the one there if it was made by the same spec (a
-    SpecError otherwise)."""
+    SpecError otherwise). A study there without a finished trial gives way to a new one."""
     out.mkdir(parents=True, exist_ok=True)
-    fresh = not (out / DB_FILE).exists()
-    directions = ["maximize"] * len(spec.objectives())
-    study = optuna.create_study(
-        storage=open_storage(out),
+    storage = open_storage(out)
+    study = _create(spec, storage)
+    spec_json = spec.model_dump(mode="json")
+    stored = study.user_attrs.get("spec")
+    if stored is not None and stored != spec_json and not _finished(study):
+        optuna.delete_study(study_name=STUDY_NAME, storage=storage)
+        study, stored = _create(spec, storage), None
+    if stored is None:
+        study.set_user_attr("spec", spec_json)
+        study.set_user_attr("version", sim.__version__)
+    elif stored != spec_json:
+        differs = spec_difference(stored, spec_json)
+        raise SpecError(f"{out}: holds a study of another spec ({differs}); choose another --out")
+    return study
+
+
+def _create(spec: TuneSpec, storage: optuna.storages.BaseStorage) -> optuna.Study:
+    """The study of ``storage``, made if it has none."""
+    return optuna.create_study(
+        storage=storage,
         study_name=STUDY_NAME,
-        directions=directions,
+        directions=["maximize"] * len(spec.objectives()),
         load_if_exists=True,
         sampler=make_sampler(spec, batch_seed(spec.sampler_seed, 0)),
     )
-    spec_json = spec.model_dump(mode="json")
-    if fresh or "spec" not in study.user_attrs:
-        study.set_user_attr("spec", spec_json)
-        study.set_user_attr("version", sim.__version__)
-    elif study.user_attrs["spec"] != spec_json:
-        raise SpecError(f"{out}: holds a study of another spec; choose another --out")
-    return study
 
 
 def run_tune(
