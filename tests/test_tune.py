@@ -110,9 +110,24 @@ def test_an_interrupted_study_resumes_without_repeating_finished_trials(study_di
     assert again.runs == 0
 
 
-def test_another_spec_in_the_same_folder_is_refused(study_dir):
-    with pytest.raises(SpecError, match="another spec"):
-        run_tune(_spec(trials=7), study_dir, InlineExecutor())
+def test_another_spec_in_the_same_folder_is_refused_saying_what_differs(study_dir):
+    with pytest.raises(SpecError, match=r"another spec \(base, sampler differ\)"):
+        run_tune(_spec(base="paper_olfati_saber", sampler="tpe"), study_dir, InlineExecutor())
+    with pytest.raises(SpecError, match=r"seeds: the study .* was tuned on seeds"):
+        run_tune(_spec(seeds=[1, 2, 3]), study_dir, InlineExecutor())
+    with pytest.raises(SpecError, match=r"trials: the study .* has 6 finished trials"):
+        run_tune(_spec(trials=5), study_dir, InlineExecutor())
+
+
+def test_more_trials_grow_a_study_into_the_longer_one(tmp_path):
+    longer = _issue_spec(trials=8)
+    run_tune(longer, tmp_path / "clean", InlineExecutor())
+    run_tune(_issue_spec(trials=5), tmp_path / "grown", InlineExecutor())  # half a batch
+    grown = InlineExecutor()
+    study = run_tune(longer, tmp_path / "grown", grown)
+    assert grown.runs == 8 - 5
+    assert len(study.trials) == 8
+    assert _trial_table(tmp_path / "grown", longer) == _trial_table(tmp_path / "clean", longer)
 
 
 def test_several_objectives_give_a_pareto_front(tmp_path):

@@ -132,8 +132,9 @@ def make_sampler(spec: TuneSpec, seed: int) -> optuna.samplers.BaseSampler:
 
 
 def open_study(spec: TuneSpec, out: Path) -> optuna.Study:
-    """The study in ``out``: a new one, or the one there if it was made by the same spec (a
-    SpecError otherwise). A study there without a finished trial gives way to a new one."""
+    """The study in ``out``: a new one, or the one there if ``spec`` is its spec or grows it
+    (:func:`check_growth`; a SpecError otherwise). A study there without a finished trial
+    gives way to a new one."""
     out.mkdir(parents=True, exist_ok=True)
     storage = open_storage(out)
     study = _create(spec, storage)
@@ -142,13 +143,35 @@ def open_study(spec: TuneSpec, out: Path) -> optuna.Study:
     if stored is not None and stored != spec_json and not _finished(study):
         optuna.delete_study(study_name=STUDY_NAME, storage=storage)
         study, stored = _create(spec, storage), None
-    if stored is None:
+    if stored is not None and stored != spec_json:
+        check_growth(stored, spec_json, len(_finished(study)), out)
+    if stored != spec_json:
         study.set_user_attr("spec", spec_json)
         study.set_user_attr("version", sim.__version__)
-    elif stored != spec_json:
-        differs = spec_difference(stored, spec_json)
-        raise SpecError(f"{out}: holds a study of another spec ({differs}); choose another --out")
     return study
+
+
+GROWABLE = ("trials", "title")
+"""Fields of a spec that may change in a study's folder: more trials continue the study."""
+
+
+def check_growth(stored: dict[str, Any], given: dict[str, Any], finished: int, out: Path) -> None:
+    """SpecError unless ``given`` grows the study of ``stored`` (as JSON data) that has
+    ``finished`` trials: only :data:`GROWABLE` fields differ, and ``trials`` is at least
+    ``finished``. Seeds cannot change: a trial's fitness is its mean over the seeds, and the
+    sampler chose every later trial from those means."""
+    if stored.get("seeds") != given.get("seeds"):
+        raise SpecError(
+            f"seeds: the study in {out} was tuned on seeds {stored.get('seeds')}; its seeds "
+            "cannot change (each fitness is a mean over them, and every trial was chosen from "
+            "those means): tune on other seeds with another --out"
+        )
+    fixed = {k: v for k, v in stored.items() if k not in GROWABLE}
+    differs = spec_difference(fixed, {k: v for k, v in given.items() if k not in GROWABLE})
+    if differs:
+        raise SpecError(f"{out}: holds a study of another spec ({differs}); choose another --out")
+    if given["trials"] < finished:
+        raise SpecError(f"trials: the study in {out} has {finished} finished trials already")
 
 
 def _create(spec: TuneSpec, storage: optuna.storages.BaseStorage) -> optuna.Study:
