@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -180,3 +181,59 @@ def test_a_sweep_folder_refuses_another_spec_saying_what_differs(tmp_path):
     run_sweep(_sweep_spec(seeds=[1]), tmp_path, InlineExecutor())
     with pytest.raises(SpecError, match="grid differs"):
         run_sweep(_sweep_spec(seeds=[1], grid={"swarm.d_ref": [15]}), tmp_path, InlineExecutor())
+
+
+BOIDS = Path(__file__).parents[1] / "docs" / "examples" / "boids.py"
+PLUGIN_SWEEP = """
+base = "open_sky"
+overrides = { "sim.end_time" = 1, "swarm.nb_agents" = 5, "swarm.algorithm" = "boids" }
+seeds = [1]
+[grid]
+"plugins.boids.cohesion" = [0.01, 0.05]
+"""
+
+
+def test_a_plugin_algorithm_is_swept_and_tuned_on_worker_processes(tmp_path):
+    spec_file = tmp_path / "sweep.toml"
+    spec_file.write_text(PLUGIN_SWEEP)
+    out = tmp_path / "sweep"
+    argv = ["sweep", str(spec_file), "--out", str(out), "--workers", "2", "--quiet"]
+    assert main([*argv, "--plugin", str(BOIDS)]) == 0
+    rows = _rows(out / "results.csv")
+    assert [r["status"] for r in rows] == ["done", "done"]
+    assert rows[0]["order_mean"] != rows[1]["order_mean"]  # the cohesion changes the flock
+    assert all(r["where"].rpartition(":")[2] != str(os.getpid()) for r in rows)  # in workers
+    tune_file = tmp_path / "tune.toml"
+    tune_file.write_text(
+        PLUGIN_SWEEP.split("[grid]")[0]
+        + 'trials = 2\nbatch = 1\n[params]\n"plugins.boids.cohesion" = [0.01, 0.05]\n'
+    )
+    tune = ["tune", str(tune_file), "--out", str(tmp_path / "tune"), "--workers", "1"]
+    assert main([*tune, "--quiet", "--plugin", str(BOIDS)]) == 0
+    assert [r["state"] for r in _rows(tmp_path / "tune" / "trials.csv")] == ["complete"] * 2
+
+
+def test_a_mission_preset_as_a_base_names_the_base():
+    with pytest.raises(SpecError) as err:
+        parse_spec({"base": "mission_planner", "grid": {"swarm.d_ref": [10]}}, kind="sweep")
+    assert str(err.value).startswith("base: mission_planner is a single-drone mission")
+
+
+def test_the_figure_is_drawn_after_every_row_is_written(tmp_path, capsys):
+    seen: list[tuple[int, bool]] = []
+
+    def drawing() -> None:
+        seen.append((len(_rows(tmp_path / "results.csv")), (tmp_path / "sweep.png").exists()))
+
+    run_sweep(
+        _sweep_spec(seeds=[1], grid={"swarm.d_ref": [15, 25]}),
+        tmp_path,
+        InlineExecutor(),
+        drawing=drawing,
+    )
+    assert seen == [(2, False)]
+    spec_file = tmp_path / "sweep.toml"
+    spec_file.write_text(SWEEP.format(metric="order.mean"))
+    assert main(["sweep", str(spec_file), "--out", str(tmp_path / "cli"), "--workers", "1"]) == 0
+    err = capsys.readouterr().err
+    assert err.index("100%") < err.index(f"sweep: drawing {tmp_path / 'cli' / 'sweep.png'}")

@@ -37,11 +37,28 @@ def _common(parser: argparse.ArgumentParser, outputs: str) -> None:
         help="run on an existing Ray cluster: 'auto' or HOST:PORT (pip install '.[cluster]')",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="FILE_OR_MODULE",
+        help="import an algorithm plug-in first, here and in every worker (a .py file or a "
+        "module name; repeatable)",
+    )
+
+
+def _plugins(args: argparse.Namespace) -> list[str]:
+    """Import ``--plugin``s here (as ``swarmlab run`` does); the list the workers import:
+    files as absolute paths."""
+    from server.cli import load_plugins
+
+    load_plugins(args.plugin)
+    return [str(Path(name).resolve()) if name.endswith(".py") else name for name in args.plugin]
 
 
 def _executor(args: argparse.Namespace, spec: StudySpec, at_once: int) -> Any:
-    """The executor of ``--workers`` / ``--ray``: local workers no more than the ``at_once``
-    runs the study ever has in flight, warmed up on the spec's base."""
+    """The executor of ``--workers`` / ``--ray`` / ``--plugin``: local workers no more than
+    the ``at_once`` runs the study ever has in flight, warmed up on the spec's base."""
     from server.studies.executors import make_executor
     from server.studies.spec import SpecError
 
@@ -49,7 +66,7 @@ def _executor(args: argparse.Namespace, spec: StudySpec, at_once: int) -> Any:
         raise SpecError(f"--workers: must be >= 1, got {args.workers}")
     workers = min(args.workers or os.cpu_count() or 1, max(1, at_once))
     base = spec.config_for({}).model_dump(mode="json")
-    return make_executor(ray=args.ray, workers=workers, warm_up=base)
+    return make_executor(ray=args.ray, workers=workers, warm_up=base, plugins=args.plugins)
 
 
 CLUSTER_LOST = 4
@@ -63,6 +80,8 @@ def resume_command(args: argparse.Namespace) -> str:
         words += ["--ray", args.ray]
     if args.workers is not None:
         words += ["--workers", str(args.workers)]
+    for plugin in args.plugin:
+        words += ["--plugin", plugin]
     if args.quiet:
         words.append("--quiet")
     return shlex.join(words)
@@ -83,13 +102,26 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from server.studies.executors import ClusterLost
     from server.studies.sweep import run_sweep, sweep_runs
 
+    args.plugins = _plugins(args)
     spec = load_spec(args.spec, kind="sweep")
     assert isinstance(spec, SweepSpec)
     total = len(sweep_runs(spec))
     executor = _executor(args, spec, total)
     with tqdm(total=total, unit="run", disable=args.quiet, file=sys.stderr, desc="sweep") as bar:
+
+        def drawing() -> None:
+            bar.close()
+            if not args.quiet:
+                print(f"sweep: drawing {args.out / 'sweep.png'}", file=sys.stderr)
+
         try:
-            run_sweep(spec, args.out, executor, progress=lambda done, _: bar.update(done - bar.n))
+            run_sweep(
+                spec,
+                args.out,
+                executor,
+                progress=lambda done, _: bar.update(done - bar.n),
+                drawing=drawing,
+            )
         except ClusterLost as err:
             return _report_lost(args, err)
         finally:
@@ -105,6 +137,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from server.studies.executors import ClusterLost
     from server.studies.tune import Progress, best_trials, objective_names, run_tune
 
+    args.plugins = _plugins(args)
     spec = load_spec(args.spec, kind="tune")
     assert isinstance(spec, TuneSpec)
     executor = _executor(args, spec, spec.batch * len(spec.seeds))

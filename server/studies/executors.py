@@ -101,13 +101,18 @@ def watch_parent(parent_pid: int, poll: float = PARENT_POLL_SECONDS) -> threadin
     return thread
 
 
-def _init_worker(ready: Any, config: Mapping[str, Any] | None, parent_pid: int) -> None:
-    """A worker ends with its parent (:func:`watch_parent`), runs one simulation at a time on
-    one kernel thread (the study already keeps every core busy with one worker per core); it
-    warms up, then says when it was ready."""
+def _init_worker(
+    ready: Any, config: Mapping[str, Any] | None, parent_pid: int, plugins: Sequence[str]
+) -> None:
+    """A worker ends with its parent (:func:`watch_parent`), imports the study's ``plugins``
+    (as ``swarmlab run --plugin`` does), runs one simulation at a time on one kernel thread
+    (the study already keeps every core busy with one worker per core); it warms up, then
+    says when it was ready."""
+    from server.cli import load_plugins
     from sim.parallel import set_threads
 
     watch_parent(parent_pid)
+    load_plugins(plugins)
     set_threads(1)
     warm_up(config)
     ready.put(time.time())
@@ -121,10 +126,15 @@ class LocalExecutor:
     """A pool of ``workers`` processes (default: one per core), started once per study so
     that each loads the compiled kernels once. The workers start and warm up (on
     ``warm_up``, a full configuration as plain data, default :data:`WARM_UP`) as the executor
-    is made; :meth:`wait_ready` says when they were ready."""
+    is made; :meth:`wait_ready` says when they were ready. Each worker imports ``plugins``
+    (plug-in files or modules, see :func:`server.cli.load_plugins`) first."""
 
     def __init__(
-        self, workers: int | None = None, *, warm_up: Mapping[str, Any] | None = None
+        self,
+        workers: int | None = None,
+        *,
+        warm_up: Mapping[str, Any] | None = None,
+        plugins: Sequence[str] = (),
     ) -> None:
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.created = time.time()
@@ -136,7 +146,12 @@ class LocalExecutor:
             max_workers=self.workers,
             mp_context=context,
             initializer=_init_worker,
-            initargs=(self._ready, None if warm_up is None else dict(warm_up), os.getpid()),
+            initargs=(
+                self._ready,
+                None if warm_up is None else dict(warm_up),
+                os.getpid(),
+                list(plugins),
+            ),
         )
         # The pool starts a process for each task submitted while none is idle: one task per
         # worker starts them all now rather than at the study's first runs.
@@ -187,11 +202,12 @@ def make_executor(
     ray: str | None = None,
     workers: int | None = None,
     warm_up: Mapping[str, Any] | None = None,
+    plugins: Sequence[str] = (),
 ) -> Executor:
     """Local worker processes (warmed up on ``warm_up``, see :class:`LocalExecutor`), or Ray
-    tasks on the cluster at ``ray`` ("auto" or host:port)."""
+    tasks on the cluster at ``ray`` ("auto" or host:port); both import ``plugins`` first."""
     if ray is None:
-        return LocalExecutor(workers, warm_up=warm_up)
+        return LocalExecutor(workers, warm_up=warm_up, plugins=plugins)
     from server.studies.ray_backend import RayExecutor
 
-    return RayExecutor(ray)
+    return RayExecutor(ray, plugins=plugins)

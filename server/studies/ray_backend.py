@@ -47,16 +47,25 @@ HEAD_GRACE = 10.0
 """Seconds the head may stay unreachable before the study gives up on the cluster."""
 
 
-def _run_on_node(config: dict[str, Any]) -> dict[str, Any]:
-    """One run inside a Ray task: ``where`` names the node's address and the worker's pid."""
+def _run_on_node(config: dict[str, Any], plugins: Sequence[str]) -> dict[str, Any]:
+    """One run inside a Ray task, with the study's ``plugins`` imported (a file must be at the
+    same path on every node; a module installed there): ``where`` names the node's address
+    and the worker's pid."""
     import ray
 
+    from server.cli import load_plugins
     from server.studies.evaluate import run_one
     from sim.parallel import set_threads
 
     os.environ["SWARMLAB_NODE"] = ray.util.get_node_ip_address()
+    load_plugins([name for name in plugins if name not in _loaded])
+    _loaded.update(plugins)
     set_threads(1)
     return run_one(config)
+
+
+_loaded: set[str] = set()
+"""The plug-ins this Ray worker process imported already."""
 
 
 def loopback_host(address: str) -> str | None:
@@ -132,9 +141,10 @@ class HeadWatch:
 
 
 class RayExecutor:
-    """Runs on the Ray cluster at ``address`` (see the module docstring)."""
+    """Runs on the Ray cluster at ``address`` (see the module docstring), each task with
+    ``plugins`` imported."""
 
-    def __init__(self, address: str) -> None:
+    def __init__(self, address: str, *, plugins: Sequence[str] = ()) -> None:
         if address != "auto":
             check_reachable(address)
         try:
@@ -157,6 +167,7 @@ class RayExecutor:
         except (ConnectionError, ValueError, RuntimeError) as err:
             raise SpecError(f"--ray {address}: cannot join the cluster ({err})") from None
         self._ray = ray
+        self._plugins = list(plugins)
         self._watch = HeadWatch(address if address != "auto" else _gcs_address(ray))
         self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self._task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_run_on_node)
@@ -165,7 +176,7 @@ class RayExecutor:
         """Submit every config as a task and yield results as they finish; ClusterLost when
         the head goes away or Ray fails (a run's own error is raised as it is)."""
         ray = self._ray
-        refs = [self._task.remote(config) for config in configs]
+        refs = [self._task.remote(config, self._plugins) for config in configs]
         index = {ref: i for i, ref in enumerate(refs)}
         pending = list(refs)
         try:

@@ -23,6 +23,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from sim.config import Config, ConfigError, apply_overrides, load_config, read_preset
+from sim.mission import is_mission_preset
 
 MAX_RUNS = 100_000
 """Most runs one study may ask for (configurations x seeds, or trials x seeds)."""
@@ -220,6 +221,11 @@ def check_spec(spec: StudySpec) -> None:
         read_preset(spec.base)
     except ConfigError as err:
         raise SpecError(f"base: {err}") from None
+    if is_mission_preset(spec.base):
+        raise SpecError(
+            f"base: {spec.base} is a single-drone mission; a study runs a swarm preset "
+            "(swarmlab presets lists them) or a swarm TOML file"
+        )
     try:
         spec.config_for({})
     except ConfigError as err:

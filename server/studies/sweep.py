@@ -87,10 +87,16 @@ def result_row(
 
 
 def run_sweep(
-    spec: SweepSpec, out: Path, executor: Executor, *, progress: Progress | None = None
+    spec: SweepSpec,
+    out: Path,
+    executor: Executor,
+    *,
+    progress: Progress | None = None,
+    drawing: Callable[[], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run (or resume) the sweep, write ``out/results.csv``, ``out/sweep.json`` and
-    ``out/sweep.png``; return the rows in table order (point, then seed)."""
+    ``out/sweep.png``; return the rows in table order (point, then seed). ``drawing`` is
+    called when every run has finished, before the figure is drawn."""
     out.mkdir(parents=True, exist_ok=True)
     runs = sweep_runs(spec)
     header = columns(spec)
@@ -116,6 +122,8 @@ def run_sweep(
                 progress(done, len(runs))
     table = [row for row in rows if row is not None]
     write_csv(out / RESULTS, header, table)
+    if drawing is not None:
+        drawing()
     plot_sweep(spec, table, out / "sweep.png")
     return table
 

@@ -101,11 +101,17 @@ def distributions(spec: TuneSpec) -> dict[str, BaseDistribution]:
 
 
 def base_values(spec: TuneSpec) -> dict[str, Any]:
-    """The base configuration's value of each tuned key (trial 0)."""
-    config = spec.config_for({}).model_dump(mode="json")
+    """The base configuration's value of each tuned key (trial 0); a plug-in's parameter
+    that the base leaves out has its default."""
+    base = spec.config_for({})
+    config = base.model_dump(mode="json")
+    for name in {key.split(".")[1] for key in spec.params if key.startswith("plugins.")}:
+        params = base.algorithm_params(name)
+        if params is not None:
+            config["plugins"][name] = params.model_dump(mode="json")
     values = {}
     for key in spec.params:
-        value = reduce(lambda node, part: node[part], key.split("."), config)
+        value = reduce(lambda node, part: node.get(part, {}), key.split("."), config)
         if not isinstance(value, int | float) or isinstance(value, bool):
             raise SpecError(
                 f'params."{key}": the base has no number here ({value!r}); set one in overrides'
