@@ -6,10 +6,15 @@ from __future__ import annotations
 import csv
 import json
 import os
+import platform
+import subprocess
+import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+import sim
 from server.cli import SUMMARY_SERIES, main
 from server.studies.evaluate import run_one
 from server.studies.spec import SpecError, SweepSpec, parse_spec
@@ -183,7 +188,8 @@ def test_a_sweep_folder_refuses_another_spec_saying_what_differs(tmp_path):
         run_sweep(_sweep_spec(seeds=[1], grid={"swarm.d_ref": [15]}), tmp_path, InlineExecutor())
 
 
-BOIDS = Path(__file__).parents[1] / "docs" / "examples" / "boids.py"
+ROOT = Path(__file__).resolve().parents[1]
+BOIDS = ROOT / "docs" / "examples" / "boids.py"
 PLUGIN_SWEEP = """
 base = "open_sky"
 overrides = { "sim.end_time" = 1, "swarm.nb_agents" = 5, "swarm.algorithm" = "boids" }
@@ -237,3 +243,40 @@ def test_the_figure_is_drawn_after_every_row_is_written(tmp_path, capsys):
     assert main(["sweep", str(spec_file), "--out", str(tmp_path / "cli"), "--workers", "1"]) == 0
     err = capsys.readouterr().err
     assert err.index("100%") < err.index(f"sweep: drawing {tmp_path / 'cli' / 'sweep.png'}")
+
+
+def test_provenance_records_the_software_and_the_moment(monkeypatch):
+    from datetime import UTC, datetime
+
+    from server import provenance as where_from
+
+    record = where_from.provenance(datetime(2025, 3, 1, 12, 30, tzinfo=UTC))
+    assert record["started"] == "2025-03-01T12:30:00Z"
+    assert record["swarmlab"] == sim.__version__
+    assert set(record["packages"]) >= {"numpy", "numba", "scipy", "pydantic", "optuna"}
+    assert record["packages"]["numpy"] == np.__version__
+    assert record["engine_threads"] >= 1 and record["python"] == platform.python_version()
+    head = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True
+    )
+    if head.returncode == 0:
+        assert record["git"]["commit"] == head.stdout.strip()
+        assert isinstance(record["git"]["dirty"], bool)
+    monkeypatch.setenv("PATH", "")  # no git at all
+    assert where_from.provenance()["git"] is None
+
+
+def test_provenance_imports_nothing_of_the_server():
+    code = "import sys, server.provenance; print(sorted(m for m in sys.modules if 'server' in m))"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert done.stdout.strip() == "['server', 'server.provenance']", done.stderr
+
+
+def test_a_sweep_writes_its_provenance_and_each_resumption(tmp_path):
+    spec = _sweep_spec(seeds=[1], grid={"swarm.d_ref": [15]})
+    run_sweep(spec, tmp_path, InlineExecutor())
+    run_sweep(spec, tmp_path, InlineExecutor())
+    record = json.loads((tmp_path / "provenance.json").read_text())
+    assert record["swarmlab"] == sim.__version__ and record["workers"] == 1
+    assert len(record["resumed"]) == 1

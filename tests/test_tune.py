@@ -19,6 +19,7 @@ from server.studies.objective import Vasarhelyi2018, order_parameters
 from server.studies.spec import SpecError, TuneSpec, parse_spec
 from server.studies.tune import base_values, best_trials, run_tune
 from sim.config import load_config
+from sim.version import __version__ as sim_version
 from tests.study_helpers import InlineExecutor, tune_data
 
 
@@ -350,3 +351,29 @@ def test_a_study_folder_without_a_finished_trial_takes_a_corrected_spec(tmp_path
     assert _trial_table(tmp_path, corrected) == _trial_table(tmp_path / "clean", corrected)
     with pytest.raises(SpecError, match=r"another spec \(params differs\)"):
         run_tune(_issue_spec(), tmp_path, InlineExecutor())
+
+
+def test_trials_by_seed_has_a_row_per_trial_and_seed(study_dir):
+    spec = _spec()
+    with (study_dir / "trials_by_seed.csv").open(encoding="utf-8") as handle:
+        by_seed = list(csv.DictReader(handle))
+    assert [(int(r["trial"]), int(r["seed"])) for r in by_seed] == [
+        (t, s) for t in range(spec.trials) for s in spec.seeds
+    ]
+    assert {"F_speed", "phi_corr", "order_mean", "agent_collision_steps", "where"} <= set(
+        by_seed[0]
+    )
+    for row in _rows(study_dir):  # trials.csv's fitness is the mean of the seeds' rows
+        seeds = [float(r["fitness"]) for r in by_seed if r["trial"] == row["trial"]]
+        assert float(row["fitness"]) == pytest.approx(np.mean(seeds), rel=1e-12)
+    last = by_seed[-1]
+    params = {k: float(last[k]) for k in spec.params}
+    direct = _fitness("paper_vasarhelyi", {**spec.overrides, **params}, [int(last["seed"])])
+    assert float(last["fitness"]) == pytest.approx(direct, rel=1e-12)
+
+
+def test_a_study_folder_says_where_its_results_came_from(study_dir):
+    record = json.loads((study_dir / "provenance.json").read_text())
+    assert record["swarmlab"] == sim_version
+    assert record["packages"]["optuna"] and record["workers"] == 1
+    assert record["started"].endswith("Z")

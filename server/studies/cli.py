@@ -16,12 +16,16 @@ def add_study_parsers(sub: Any) -> None:
     """Register ``sweep`` and ``tune`` on the ``swarmlab`` command's subparsers."""
     sweep = sub.add_parser("sweep", help="run a grid (or list) of configurations x seeds")
     sweep.add_argument("spec", type=Path, help="the sweep's TOML file (see docs/tuning.md)")
-    _common(sweep, "results.csv, sweep.png and sweep.json")
+    _common(sweep, "results.csv, sweep.png, sweep.json and provenance.json (run again to resume)")
     sweep.set_defaults(func=_cmd_sweep)
 
     tune = sub.add_parser("tune", help="tune parameters with Optuna (CMA-ES, TPE, NSGA-II)")
     tune.add_argument("spec", type=Path, help="the study's TOML file (see docs/tuning.md)")
-    _common(tune, "trials.csv, best.toml, study.json and study.db (run again to resume)")
+    _common(
+        tune,
+        "trials.csv, trials_by_seed.csv, best.toml, study.json, provenance.json and study.db "
+        "(run again to resume)",
+    )
     tune.set_defaults(func=_cmd_tune)
 
 
@@ -126,7 +130,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             return _report_lost(args, err)
         finally:
             executor.close()
-    for name in ("results.csv", "sweep.png", "sweep.json"):
+    for name in ("results.csv", "sweep.png", "sweep.json", "provenance.json"):
         print(f"wrote {args.out / name}")
     return 0
 
@@ -169,6 +173,6 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         values = ", ".join(f"{n} {v:.4g}" for n, v in zip(names, trial.values, strict=True))
         params = ", ".join(f"{k}={v:.4g}" for k, v in trial.params.items())
         print(f"best: trial {trial.number}: {values}  ({params})")
-    for name in ("trials.csv", "best.toml", "study.json"):
+    for name in ("trials.csv", "trials_by_seed.csv", "best.toml", "study.json", "provenance.json"):
         print(f"wrote {args.out / name}")
     return 0

@@ -5,6 +5,7 @@ figure.
 ``seed``, ``status``, then for each series of ``swarmlab run``'s summary its ``_min``, ``_mean``
 and ``_final``, the run's totals, the Vásárhelyi fitness ``vasarhelyi2018`` (with the
 objective's defaults), ``wall_seconds`` (the simulation loop) and ``where`` (host:pid).
+``DIR/provenance.json`` says where the results came from (:mod:`server.provenance`).
 ``DIR/sweep.png`` shows the chosen ``metric`` (``order.mean``...) against the swept key(s):
 the mean over the seeds with each seed's value as a dot; with two keys one line per value of
 the second; with more, against the configuration's index.
@@ -29,8 +30,9 @@ import numpy as np
 
 import sim
 from server.cli import SUMMARY_SERIES
+from server.provenance import provenance
 from server.studies.executors import Executor
-from server.studies.objective import TOTALS, Vasarhelyi2018, summary_value
+from server.studies.objective import TOTALS, Vasarhelyi2018
 from server.studies.spec import SpecError, SweepSpec, spec_difference
 
 Progress = Callable[[int, int], None]
@@ -49,18 +51,47 @@ def sweep_runs(spec: SweepSpec) -> list[tuple[int, dict[str, Any], int, dict[str
 
 def columns(spec: SweepSpec) -> list[str]:
     """The header of results.csv."""
-    summary = [f"{name}_{stat}" for name in SUMMARY_SERIES for stat in ("min", "mean", "final")]
     return [
         "point",
         *spec.swept_keys(),
         "seed",
         "status",
-        *summary,
+        *SUMMARY_COLUMNS,
         *TOTALS,
         "vasarhelyi2018",
         "wall_seconds",
         "where",
     ]
+
+
+SUMMARY_COLUMNS = [f"{name}_{stat}" for name in SUMMARY_SERIES for stat in ("min", "mean", "final")]
+"""The columns of a run's summary: ``order_min``, ``order_mean``, ``order_final``, ..."""
+
+
+def run_summary(result: dict[str, Any]) -> dict[str, Any]:
+    """``status``, :data:`SUMMARY_COLUMNS` and the totals of one run's result (NaN where the
+    run has no value: a diverged run has none)."""
+    summary, totals = result.get("summary", {}), result.get("totals", {})
+    row: dict[str, Any] = {"status": result["status"]}
+    for name in SUMMARY_SERIES:
+        for stat in ("min", "mean", "final"):
+            row[f"{name}_{stat}"] = float(summary.get(name, {}).get(stat, math.nan))
+    for name in TOTALS:
+        row[name] = float(totals.get(name, math.nan))
+    return row
+
+
+def write_provenance(out: Path, executor: Executor) -> None:
+    """``out/provenance.json``: where the results came from (:func:`server.provenance.
+    provenance`) with the study's ``workers`` (each runs its kernels on one thread); a study
+    run again keeps the first record and lists each later one under ``resumed``."""
+    path = out / "provenance.json"
+    record = {**provenance(), "workers": executor.workers, "threads_per_worker": 1}
+    if path.exists():
+        first = json.loads(path.read_text("utf-8"))
+        first.setdefault("resumed", []).append(record)
+        record = first
+    path.write_text(json.dumps(record, indent=2), encoding="utf-8")
 
 
 def result_row(
@@ -73,13 +104,7 @@ def result_row(
 ) -> dict[str, Any]:
     """One row of results.csv for a run's result."""
     row: dict[str, Any] = {"point": point, **{k: values.get(k, "") for k in spec.swept_keys()}}
-    row.update(seed=seed, status=result["status"])
-    done = result["status"] == "done"
-    for name in SUMMARY_SERIES:
-        for stat in ("min", "mean", "final"):
-            row[f"{name}_{stat}"] = summary_value(result, f"{name}.{stat}") if done else math.nan
-    for name in TOTALS:
-        row[name] = result["totals"][name] if done else math.nan
+    row.update(seed=seed, **run_summary(result))
     row["vasarhelyi2018"] = fitness.value(result)
     row["wall_seconds"] = result["wall_seconds"]
     row["where"] = result["where"]
@@ -102,6 +127,7 @@ def run_sweep(
     header = columns(spec)
     kept = read_rows(spec, out)
     _write_spec(spec, out)
+    write_provenance(out, executor)
     rows: list[dict[str, Any] | None] = [kept.get((run[0], run[2])) for run in runs]
     write_csv(out / RESULTS, header, [row for row in rows if row is not None])
     todo = [i for i, row in enumerate(rows) if row is None]

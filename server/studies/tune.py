@@ -16,8 +16,10 @@ equals an uninterrupted one; finished trials are never repeated.
 
 Samplers: ``cmaes`` (CMA-ES from the middle of the ranges), ``tpe``, ``random``, and ``nsga2``
 for several objectives (a Pareto front). After every batch the outputs are rewritten:
-``trials.csv``, ``best.toml`` (a preset ``swarmlab run`` accepts: the base's data, the
-overrides and the best trial's values) and ``study.json``.
+``trials.csv`` (a row per trial, means over the seeds), ``trials_by_seed.csv`` (a row per
+trial and seed), ``best.toml`` (a preset ``swarmlab run`` accepts: the base's data, the
+overrides and the best trial's values) and ``study.json``; ``provenance.json`` says where the
+results came from (:mod:`server.provenance`).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from server.studies import toml_out
 from server.studies.executors import Executor
 from server.studies.objective import Objective, Vasarhelyi2018, for_base
 from server.studies.spec import SpecError, TuneSpec, spec_difference
-from server.studies.sweep import write_csv
+from server.studies.sweep import run_summary, write_csv, write_provenance
 from sim.config import apply_overrides, read_preset
 
 STUDY_NAME = "swarmlab"
@@ -204,6 +206,7 @@ def run_tune(
     ``stop`` ends the study after the current batch (resume it later with the same call).
     """
     study = open_study(spec, out)
+    write_provenance(out, executor)
     v_ref = spec.config_for({}).swarm.v_ref
     objectives = for_base(spec.objectives(), v_ref)
     dists = distributions(spec)
@@ -327,7 +330,7 @@ def _evaluate(
     for number in numbers:
         runs = results[number]
         values = [float(np.mean([o.value(r) for r in runs])) for o in objectives]
-        attrs = _trial_attrs(runs, objectives)
+        attrs = _trial_attrs(runs, spec.seeds, objectives, objective_names(spec))
         trial_id = trials[number]._trial_id
         for key, value in attrs.items():
             study._storage.set_trial_user_attr(trial_id, key, value)
@@ -337,12 +340,19 @@ def _evaluate(
             study.tell(number, state=TrialState.FAIL)
 
 
-def _trial_attrs(runs: list[dict[str, Any]], objectives: list[Objective]) -> dict[str, Any]:
-    """What trials.csv shows beside the fitness: wall time, where, the fitness terms."""
+def _trial_attrs(
+    runs: list[dict[str, Any]], seeds: list[int], objectives: list[Objective], names: list[str]
+) -> dict[str, Any]:
+    """What trials.csv shows beside the fitness (wall time, where, the fitness terms), and
+    ``by_seed``: the rows of trials_by_seed.csv (:func:`seed_record`) of the ``runs`` on
+    ``seeds``."""
     attrs: dict[str, Any] = {
         "wall_seconds": float(sum(r["wall_seconds"] for r in runs)),
         "where": " ".join(sorted({r["where"] for r in runs})),
         "seed_values": [[o.value(r) for o in objectives] for r in runs],
+        "by_seed": [
+            seed_record(seed, r, objectives, names) for seed, r in zip(seeds, runs, strict=True)
+        ],
     }
     vasarhelyi = next((o for o in objectives if isinstance(o, Vasarhelyi2018)), None)
     done = [r for r in runs if r["status"] == "done"]
@@ -354,6 +364,23 @@ def _trial_attrs(runs: list[dict[str, Any]], objectives: list[Objective]) -> dic
         for key in done[0]["phi"]:
             attrs[key] = float(np.mean([r["phi"][key] for r in done]))
     return attrs
+
+
+def seed_record(
+    seed: int, result: dict[str, Any], objectives: list[Objective], names: list[str]
+) -> dict[str, Any]:
+    """The run of a trial on ``seed`` as trials_by_seed.csv shows it: the seed, each
+    objective's value, the fitness terms and order parameters (vasarhelyi2018), the run's
+    summary and totals (as results.csv of a sweep), its wall time and where it ran."""
+    record: dict[str, Any] = {"seed": seed}
+    record.update({name: o.value(result) for name, o in zip(names, objectives, strict=True)})
+    vasarhelyi = next((o for o in objectives if isinstance(o, Vasarhelyi2018)), None)
+    if vasarhelyi is not None and result["status"] == "done":
+        record.update({k: v for k, v in vasarhelyi.terms(result).items() if k != "F"})
+        record.update(result["phi"])
+    record.update(run_summary(result))
+    record.update(wall_seconds=result["wall_seconds"], where=result["where"])
+    return record
 
 
 def _finished(study: optuna.Study) -> list[FrozenTrial]:
@@ -381,7 +408,7 @@ def trial_rows(spec: TuneSpec, study: optuna.Study) -> tuple[list[str], list[dic
         extra += [
             k
             for k in trial.user_attrs
-            if k not in ("wall_seconds", "where", "seed_values") and k not in extra
+            if k not in ("wall_seconds", "where", *PER_SEED) and k not in extra
         ]
     header = ["trial", "state", *names, *spec.params, *extra, "wall_seconds", "where"]
     rows = []
@@ -392,8 +419,26 @@ def trial_rows(spec: TuneSpec, study: optuna.Study) -> tuple[list[str], list[dic
         values = trial.values or [math.nan] * len(names)
         row.update(zip(names, values, strict=True))
         row.update(trial.params)
-        row.update({k: v for k, v in trial.user_attrs.items() if k != "seed_values"})
+        row.update({k: v for k, v in trial.user_attrs.items() if k not in PER_SEED})
         rows.append(row)
+    return header, rows
+
+
+PER_SEED = ("seed_values", "by_seed")
+"""Trial attributes of each seed's run, not columns of trials.csv."""
+
+
+def seed_rows(spec: TuneSpec, study: optuna.Study) -> tuple[list[str], list[dict[str, Any]]]:
+    """The header and rows of trials_by_seed.csv: a row per finished trial and seed (in the
+    spec's order of the seeds), its parameters and :func:`seed_record`."""
+    rows = []
+    for trial in study.get_trials(deepcopy=False):
+        if trial.state.is_finished():
+            base = {"trial": trial.number, "state": trial.state.name.lower(), **trial.params}
+            rows += [{**base, **record} for record in trial.user_attrs.get("by_seed", [])]
+    header = ["trial", "seed", "state", *objective_names(spec), *spec.params]
+    for row in rows:
+        header += [k for k in row if k not in header]
     return header, rows
 
 
@@ -417,9 +462,10 @@ def best_preset(spec: TuneSpec, trial: FrozenTrial) -> dict[str, Any]:
 
 
 def write_outputs(spec: TuneSpec, study: optuna.Study, out: Path) -> None:
-    """trials.csv, best.toml and study.json of the study as it stands."""
+    """trials.csv, trials_by_seed.csv, best.toml and study.json of the study as it stands."""
     header, rows = trial_rows(spec, study)
     write_csv(out / "trials.csv", header, rows)
+    write_csv(out / "trials_by_seed.csv", *seed_rows(spec, study))
     best = best_trials(spec, study)
     if best:
         text = toml_out.dumps(best_preset(spec, best[0]))
