@@ -60,9 +60,9 @@ def _plugins(args: argparse.Namespace) -> list[str]:
     return [str(Path(name).resolve()) if name.endswith(".py") else name for name in args.plugin]
 
 
-def _executor(args: argparse.Namespace, spec: StudySpec, at_once: int) -> Any:
-    """The executor of ``--workers`` / ``--ray`` / ``--plugin``: local workers no more than
-    the ``at_once`` runs the study ever has in flight, warmed up on the spec's base."""
+def _executor(args: argparse.Namespace, spec: StudySpec, at_once: int, plugins: list[str]) -> Any:
+    """The executor of ``--workers`` / ``--ray``: local workers no more than the ``at_once``
+    runs the study ever has in flight, warmed up on the spec's base, importing ``plugins``."""
     from server.studies.executors import make_executor
     from server.studies.spec import SpecError
 
@@ -70,7 +70,7 @@ def _executor(args: argparse.Namespace, spec: StudySpec, at_once: int) -> Any:
         raise SpecError(f"--workers: must be >= 1, got {args.workers}")
     workers = min(args.workers or os.cpu_count() or 1, max(1, at_once))
     base = spec.config_for({}).model_dump(mode="json")
-    return make_executor(ray=args.ray, workers=workers, warm_up=base, plugins=args.plugins)
+    return make_executor(ray=args.ray, workers=workers, warm_up=base, plugins=plugins)
 
 
 CLUSTER_LOST = 4
@@ -106,11 +106,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from server.studies.executors import ClusterLost
     from server.studies.sweep import run_sweep, sweep_runs
 
-    args.plugins = _plugins(args)
+    plugins = _plugins(args)
     spec = load_spec(args.spec, kind="sweep")
     assert isinstance(spec, SweepSpec)
     total = len(sweep_runs(spec))
-    executor = _executor(args, spec, total)
+    executor = _executor(args, spec, total, plugins)
     with tqdm(total=total, unit="run", disable=args.quiet, file=sys.stderr, desc="sweep") as bar:
 
         def drawing() -> None:
@@ -141,10 +141,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from server.studies.executors import ClusterLost
     from server.studies.tune import Progress, best_trials, objective_names, run_tune
 
-    args.plugins = _plugins(args)
+    plugins = _plugins(args)
     spec = load_spec(args.spec, kind="tune")
     assert isinstance(spec, TuneSpec)
-    executor = _executor(args, spec, spec.batch * len(spec.seeds))
+    executor = _executor(args, spec, spec.batch * len(spec.seeds), plugins)
     with tqdm(
         total=spec.trials,
         unit="trial",
