@@ -5,15 +5,22 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import platform
+import subprocess
+import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+import sim
 from server.cli import SUMMARY_SERIES, main
 from server.studies.evaluate import run_one
 from server.studies.spec import SpecError, SweepSpec, parse_spec
+from server.studies.sweep import run_sweep
 from sim.config import load_config
-from tests.study_helpers import TINY
+from tests.study_helpers import TINY, InlineExecutor
 
 SWEEP = """
 base = "paper_vasarhelyi"
@@ -133,3 +140,143 @@ batch = 2
     printed = capsys.readouterr().out
     assert "trial 0 (base)" in printed and "best: trial" in printed
     load_config(out / "best.toml")  # a preset swarmlab run accepts
+
+
+def _sweep_spec(**changes) -> SweepSpec:
+    data = {
+        "base": "paper_vasarhelyi",
+        "overrides": dict(TINY),
+        "seeds": [1, 2],
+        "grid": {"swarm.d_ref": [15, 25, 35]},
+        **changes,
+    }
+    spec = parse_spec(data, kind="sweep")
+    assert isinstance(spec, SweepSpec)
+    return spec
+
+
+def _measured(path: Path) -> list[list[str]]:
+    """results.csv without what depends on the moment (wall time, worker)."""
+    rows = list(csv.reader(path.read_text().splitlines()))
+    keep = [i for i, name in enumerate(rows[0]) if name not in ("wall_seconds", "where")]
+    return [[row[i] for i in keep] for row in rows]
+
+
+def test_an_interrupted_sweep_keeps_its_rows_and_resumes_to_the_same_file(tmp_path):
+    spec = _sweep_spec()
+    run_sweep(spec, tmp_path / "clean", InlineExecutor())
+    out = tmp_path / "resumed"
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, out, InlineExecutor(fail_after=4))
+    written = _rows(out / "results.csv")
+    assert len(written) == 4  # each row written as its run finished
+    with (out / "results.csv").open("a") as handle:
+        handle.write("2,35,1,done,0.5")  # a row cut short by the interruption
+    resumed = InlineExecutor()
+    run_sweep(spec, out, resumed)
+    assert resumed.runs == 6 - 4
+    assert _measured(out / "results.csv") == _measured(tmp_path / "clean" / "results.csv")
+    assert (out / "sweep.png").exists()
+    again = InlineExecutor()
+    run_sweep(spec, out, again)
+    assert again.runs == 0
+
+
+def test_a_sweep_folder_refuses_another_spec_saying_what_differs(tmp_path):
+    run_sweep(_sweep_spec(seeds=[1]), tmp_path, InlineExecutor())
+    with pytest.raises(SpecError, match="grid differs"):
+        run_sweep(_sweep_spec(seeds=[1], grid={"swarm.d_ref": [15]}), tmp_path, InlineExecutor())
+
+
+ROOT = Path(__file__).resolve().parents[1]
+BOIDS = ROOT / "docs" / "examples" / "boids.py"
+PLUGIN_SWEEP = """
+base = "open_sky"
+overrides = { "sim.end_time" = 1, "swarm.nb_agents" = 5, "swarm.algorithm" = "boids" }
+seeds = [1]
+[grid]
+"plugins.boids.cohesion" = [0.01, 0.05]
+"""
+
+
+def test_a_plugin_algorithm_is_swept_and_tuned_on_worker_processes(tmp_path):
+    spec_file = tmp_path / "sweep.toml"
+    spec_file.write_text(PLUGIN_SWEEP)
+    out = tmp_path / "sweep"
+    argv = ["sweep", str(spec_file), "--out", str(out), "--workers", "2", "--quiet"]
+    assert main([*argv, "--plugin", str(BOIDS)]) == 0
+    rows = _rows(out / "results.csv")
+    assert [r["status"] for r in rows] == ["done", "done"]
+    assert rows[0]["order_mean"] != rows[1]["order_mean"]  # the cohesion changes the flock
+    assert all(r["where"].rpartition(":")[2] != str(os.getpid()) for r in rows)  # in workers
+    tune_file = tmp_path / "tune.toml"
+    tune_file.write_text(
+        PLUGIN_SWEEP.split("[grid]")[0]
+        + 'trials = 2\nbatch = 1\n[params]\n"plugins.boids.cohesion" = [0.01, 0.05]\n'
+    )
+    tune = ["tune", str(tune_file), "--out", str(tmp_path / "tune"), "--workers", "1"]
+    assert main([*tune, "--quiet", "--plugin", str(BOIDS)]) == 0
+    assert [r["state"] for r in _rows(tmp_path / "tune" / "trials.csv")] == ["complete"] * 2
+
+
+def test_a_mission_preset_as_a_base_names_the_base():
+    with pytest.raises(SpecError) as err:
+        parse_spec({"base": "mission_planner", "grid": {"swarm.d_ref": [10]}}, kind="sweep")
+    assert str(err.value).startswith("base: mission_planner is a single-drone mission")
+
+
+def test_the_figure_is_drawn_after_every_row_is_written(tmp_path, capsys):
+    seen: list[tuple[int, bool]] = []
+
+    def drawing() -> None:
+        seen.append((len(_rows(tmp_path / "results.csv")), (tmp_path / "sweep.png").exists()))
+
+    run_sweep(
+        _sweep_spec(seeds=[1], grid={"swarm.d_ref": [15, 25]}),
+        tmp_path,
+        InlineExecutor(),
+        drawing=drawing,
+    )
+    assert seen == [(2, False)]
+    spec_file = tmp_path / "sweep.toml"
+    spec_file.write_text(SWEEP.format(metric="order.mean"))
+    assert main(["sweep", str(spec_file), "--out", str(tmp_path / "cli"), "--workers", "1"]) == 0
+    err = capsys.readouterr().err
+    assert err.index("100%") < err.index(f"sweep: drawing {tmp_path / 'cli' / 'sweep.png'}")
+
+
+def test_provenance_records_the_software_and_the_moment(monkeypatch):
+    from datetime import UTC, datetime
+
+    from server import provenance as where_from
+
+    record = where_from.provenance(datetime(2025, 3, 1, 12, 30, tzinfo=UTC))
+    assert record["started"] == "2025-03-01T12:30:00Z"
+    assert record["swarmlab"] == sim.__version__
+    assert set(record["packages"]) >= {"numpy", "numba", "scipy", "pydantic", "optuna"}
+    assert record["packages"]["numpy"] == np.__version__
+    assert record["engine_threads"] >= 1 and record["python"] == platform.python_version()
+    head = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True
+    )
+    if head.returncode == 0:
+        assert record["git"]["commit"] == head.stdout.strip()
+        assert isinstance(record["git"]["dirty"], bool)
+    monkeypatch.setenv("PATH", "")  # no git at all
+    assert where_from.provenance()["git"] is None
+
+
+def test_provenance_imports_nothing_of_the_server():
+    code = "import sys, server.provenance; print(sorted(m for m in sys.modules if 'server' in m))"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert done.stdout.strip() == "['server', 'server.provenance']", done.stderr
+
+
+def test_a_sweep_writes_its_provenance_and_each_resumption(tmp_path):
+    spec = _sweep_spec(seeds=[1], grid={"swarm.d_ref": [15]})
+    run_sweep(spec, tmp_path, InlineExecutor())
+    run_sweep(spec, tmp_path, InlineExecutor())
+    record = json.loads((tmp_path / "provenance.json").read_text())
+    assert record["swarmlab"] == sim.__version__ and record["workers"] == 1
+    assert len(record["resumed"]) == 1

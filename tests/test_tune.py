@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +19,7 @@ from server.studies.objective import Vasarhelyi2018, order_parameters
 from server.studies.spec import SpecError, TuneSpec, parse_spec
 from server.studies.tune import base_values, best_trials, run_tune
 from sim.config import load_config
+from sim.version import __version__ as sim_version
 from tests.study_helpers import InlineExecutor, tune_data
 
 
@@ -106,9 +111,24 @@ def test_an_interrupted_study_resumes_without_repeating_finished_trials(study_di
     assert again.runs == 0
 
 
-def test_another_spec_in_the_same_folder_is_refused(study_dir):
-    with pytest.raises(SpecError, match="another spec"):
-        run_tune(_spec(trials=7), study_dir, InlineExecutor())
+def test_another_spec_in_the_same_folder_is_refused_saying_what_differs(study_dir):
+    with pytest.raises(SpecError, match=r"another spec \(base, sampler differ\)"):
+        run_tune(_spec(base="paper_olfati_saber", sampler="tpe"), study_dir, InlineExecutor())
+    with pytest.raises(SpecError, match=r"seeds: the study .* was tuned on seeds"):
+        run_tune(_spec(seeds=[1, 2, 3]), study_dir, InlineExecutor())
+    with pytest.raises(SpecError, match=r"trials: the study .* has 6 finished trials"):
+        run_tune(_spec(trials=5), study_dir, InlineExecutor())
+
+
+def test_more_trials_grow_a_study_into_the_longer_one(tmp_path):
+    longer = _issue_spec(trials=8)
+    run_tune(longer, tmp_path / "clean", InlineExecutor())
+    run_tune(_issue_spec(trials=5), tmp_path / "grown", InlineExecutor())  # half a batch
+    grown = InlineExecutor()
+    study = run_tune(longer, tmp_path / "grown", grown)
+    assert grown.runs == 8 - 5
+    assert len(study.trials) == 8
+    assert _trial_table(tmp_path / "grown", longer) == _trial_table(tmp_path / "clean", longer)
 
 
 def test_several_objectives_give_a_pareto_front(tmp_path):
@@ -175,3 +195,185 @@ def test_order_parameters_count_collisions_and_clusters():
     assert terms["F_speed"] == pytest.approx(0.5)  # halfway up the smooth step
     assert terms["F_disc"] == pytest.approx(0.25)  # F3 at its tolerance
     assert terms["F"] == pytest.approx(np.prod([v for k, v in terms.items() if k != "F"]))
+
+
+def _issue_spec(**changes) -> TuneSpec:
+    """The 4-trial study of one seed, batches of 2, over the reference distance."""
+    issue = {"seeds": [1], "trials": 4, "batch": 2, "sampler_seed": 0}
+    return _spec(**{**issue, "params": {"swarm.d_ref": [8.0, 40.0]}, **changes})
+
+
+def _trial_table(out: Path, spec: TuneSpec) -> list[list[str]]:
+    rows = _rows(out)
+    names = [k for k in rows[0] if k not in ("trial", "state")][: len(spec.objectives())]
+    keys = ["trial", "state", *names, *spec.params]
+    return [[r[k] for k in keys] for r in rows]
+
+
+def _fail_once(monkeypatch, cls, name: str, when) -> list[int]:
+    """Make ``cls.name`` raise once, at the first call for which ``when(*args)`` holds."""
+    original = getattr(cls, name)
+    raised: list[int] = []
+
+    def failing(self, *args, **kwargs):
+        if not raised and when(*args):
+            raised.append(1)
+            raise RuntimeError("interrupted here")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(cls, name, failing)
+    return raised
+
+
+def test_a_study_interrupted_while_asking_resumes_as_an_uninterrupted_one(tmp_path, monkeypatch):
+    import optuna
+
+    spec = _issue_spec()
+    run_tune(spec, tmp_path / "clean", InlineExecutor())
+    with monkeypatch.context() as patch:
+        sampler = optuna.samplers.CmaEsSampler
+        raised = _fail_once(
+            patch, sampler, "sample_relative", lambda _, trial, __: trial.number == 2
+        )
+        with pytest.raises(RuntimeError, match="interrupted here"):
+            run_tune(spec, tmp_path / "resumed", InlineExecutor())
+        assert raised
+    run_tune(spec, tmp_path / "resumed", InlineExecutor())
+    resumed = _trial_table(tmp_path / "resumed", spec)
+    assert all(row[3] for row in resumed)  # every trial has its parameter
+    assert resumed == _trial_table(tmp_path / "clean", spec)
+
+
+SAMPLERS = {
+    "cmaes": {},
+    "tpe": {"sampler": "tpe"},
+    "nsga2": {"sampler": "nsga2", "objective": ["order.mean", "speed_mean.mean"], "trials": 8},
+}
+
+
+@pytest.mark.parametrize("sampler", SAMPLERS)
+def test_a_batch_stored_in_part_is_completed_on_resume(tmp_path, monkeypatch, sampler):
+    """Interrupted between storing two trials of a batch: the missing one is asked again."""
+    import optuna
+
+    spec = _issue_spec(**SAMPLERS[sampler])
+    run_tune(spec, tmp_path / "clean", InlineExecutor())
+    storage = optuna.storages.RDBStorage
+    with monkeypatch.context() as patch:
+        created: list[int] = []
+
+        def count(*args):
+            created.append(1)
+            return len(created) == 4  # trials 0, 1, 2 stored; trial 3 not
+
+        _fail_once(patch, storage, "_create_new_trial", count)
+        with pytest.raises(RuntimeError, match="interrupted here"):
+            run_tune(spec, tmp_path / "resumed", InlineExecutor())
+    resumed = InlineExecutor()
+    run_tune(spec, tmp_path / "resumed", resumed)
+    assert resumed.runs == spec.trials - 2  # from trial 2 on (one seed each)
+    assert _trial_table(tmp_path / "resumed", spec) == _trial_table(tmp_path / "clean", spec)
+
+
+def _children(pid: int) -> dict[int, str]:
+    """The live child processes of ``pid``: pid -> command line."""
+    children = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+            cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            children[int(stat.parent.name)] = cmdline
+    return children
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
+    except OSError:
+        return False
+    return state != "Z"  # a zombie has ended; only its parent's reaping is left
+
+
+def _wait_until(condition, timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < end, f"{what} after {timeout} s"
+        time.sleep(0.1)
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
+def test_the_workers_end_when_swarmlab_tune_is_killed(tmp_path):
+    spec_file = tmp_path / "tune.toml"
+    spec_file.write_text(
+        'base = "paper_vasarhelyi"\n'
+        'overrides = { "sim.end_time" = 2, "swarm.nb_agents" = 5 }\n'
+        "trials = 10000\nbatch = 2\n"
+        '[params]\n"swarm.d_ref" = [8.0, 40.0]\n'
+    )
+    root = Path(__file__).resolve().parents[1]
+    command = [sys.executable, "-m", "server.cli", "tune", str(spec_file)]
+    command += ["--out", str(tmp_path / "out"), "--workers", "2", "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    tune = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        workers: list[int] = []
+
+        def started() -> bool:
+            assert tune.poll() is None, tune.stderr.read().decode() if tune.stderr else ""
+            workers[:] = [p for p, cmd in _children(tune.pid).items() if "spawn_main" in cmd]
+            return len(workers) == 2
+
+        _wait_until(started, 60, "no two workers")
+    finally:
+        tune.kill()
+        tune.wait(timeout=30)
+    _wait_until(lambda: not any(_alive(p) for p in workers), 30, "workers still running")
+
+
+def test_an_integer_key_given_a_float_range_is_refused_at_once():
+    with pytest.raises(SpecError) as err:
+        _spec(params={"swarm.nb_agents": [10, 40]})
+    message = str(err.value)
+    assert message.startswith('params."swarm.nb_agents": takes whole numbers')
+    assert '"swarm.nb_agents" = { low = 10, high = 40, int = true }' in message
+    _spec(params={"swarm.nb_agents": {"low": 10, "high": 40, "int": True}})  # accepted
+
+
+def test_a_study_folder_without_a_finished_trial_takes_a_corrected_spec(tmp_path):
+    with pytest.raises(KeyboardInterrupt):
+        run_tune(_issue_spec(), tmp_path, InlineExecutor(fail_after=0))
+    corrected = _issue_spec(params={"swarm.d_ref": [10.0, 30.0]})
+    run_tune(corrected, tmp_path, InlineExecutor())
+    run_tune(corrected, tmp_path / "clean", InlineExecutor())
+    assert _trial_table(tmp_path, corrected) == _trial_table(tmp_path / "clean", corrected)
+    with pytest.raises(SpecError, match=r"another spec \(params differs\)"):
+        run_tune(_issue_spec(), tmp_path, InlineExecutor())
+
+
+def test_trials_by_seed_has_a_row_per_trial_and_seed(study_dir):
+    spec = _spec()
+    with (study_dir / "trials_by_seed.csv").open(encoding="utf-8") as handle:
+        by_seed = list(csv.DictReader(handle))
+    assert [(int(r["trial"]), int(r["seed"])) for r in by_seed] == [
+        (t, s) for t in range(spec.trials) for s in spec.seeds
+    ]
+    assert {"F_speed", "phi_corr", "order_mean", "agent_collision_steps", "where"} <= set(
+        by_seed[0]
+    )
+    for row in _rows(study_dir):  # trials.csv's fitness is the mean of the seeds' rows
+        seeds = [float(r["fitness"]) for r in by_seed if r["trial"] == row["trial"]]
+        assert float(row["fitness"]) == pytest.approx(np.mean(seeds), rel=1e-12)
+    last = by_seed[-1]
+    params = {k: float(last[k]) for k in spec.params}
+    direct = _fitness("paper_vasarhelyi", {**spec.overrides, **params}, [int(last["seed"])])
+    assert float(last["fitness"]) == pytest.approx(direct, rel=1e-12)
+
+
+def test_a_study_folder_says_where_its_results_came_from(study_dir):
+    record = json.loads((study_dir / "provenance.json").read_text())
+    assert record["swarmlab"] == sim_version
+    assert record["packages"]["optuna"] and record["workers"] == 1
+    assert record["started"].endswith("Z")

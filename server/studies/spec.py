@@ -23,6 +23,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from sim.config import Config, ConfigError, apply_overrides, load_config, read_preset
+from sim.mission import is_mission_preset
 
 MAX_RUNS = 100_000
 """Most runs one study may ask for (configurations x seeds, or trials x seeds)."""
@@ -187,6 +188,14 @@ class TuneSpec(StudySpec):
         return parse_objectives(self.objective)
 
 
+def spec_difference(stored: Mapping[str, Any], given: Mapping[str, Any]) -> str:
+    """Which fields of two specs (as JSON data) differ: ``params, base differ``, or ""."""
+    fields = [k for k in {**stored, **given} if stored.get(k) != given.get(k)]
+    if not fields:
+        return ""
+    return f"{', '.join(fields)} {'differs' if len(fields) == 1 else 'differ'}"
+
+
 def _field(loc: tuple[Any, ...]) -> str:
     parts = []
     for part in loc:
@@ -212,6 +221,11 @@ def check_spec(spec: StudySpec) -> None:
         read_preset(spec.base)
     except ConfigError as err:
         raise SpecError(f"base: {err}") from None
+    if is_mission_preset(spec.base):
+        raise SpecError(
+            f"base: {spec.base} is a single-drone mission; a study runs a swarm preset "
+            "(swarmlab presets lists them) or a swarm TOML file"
+        )
     try:
         spec.config_for({})
     except ConfigError as err:
@@ -234,8 +248,35 @@ def check_spec(spec: StudySpec) -> None:
                 spec.config_for(values)
             except ConfigError as err:
                 raise SpecError(_prefixed("params", err, values, suffix=f" (at {name})")) from None
+        _check_whole_numbers(spec)
         if spec.trials * len(spec.seeds) > MAX_RUNS:
             raise SpecError(f"trials: {spec.trials * len(spec.seeds)} runs, more than {MAX_RUNS}")
+
+
+def _check_whole_numbers(spec: TuneSpec) -> None:
+    """A float range (no ``int = true``) on a key that takes whole numbers passes at its
+    corners (10.0 is a valid 10) but fails at the first sampled value: try one inside."""
+    corner = {k: _value(r, "low") for k, r in spec.params.items()}
+    for key, rng in spec.params.items():
+        if rng.int:
+            continue
+        inside = _fractional(rng)
+        try:
+            spec.config_for({**corner, key: inside})
+        except ConfigError as err:
+            if "integer" in str(err):
+                raise SpecError(
+                    f'params."{key}": takes whole numbers; give '
+                    f'"{key}" = {{ low = {rng.low:g}, high = {rng.high:g}, int = true }}'
+                ) from None
+            values = {**corner, key: inside}
+            raise SpecError(_prefixed("params", err, values, suffix=f" (at {inside:g})")) from None
+
+
+def _fractional(rng: ParamRange) -> float:
+    """A value inside a float range with a fractional part."""
+    middle = (rng.low + rng.high) / 2
+    return middle if not middle.is_integer() else middle + min(0.5, (rng.high - rng.low) / 4)
 
 
 def _value(rng: ParamRange, corner: str) -> float | int:

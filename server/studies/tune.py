@@ -6,14 +6,20 @@ per seed, the objective averaged over the seeds. Trials are asked ``batch`` at a
 of a batch execute at once on the executor, and the batch is told in trial order, so the
 trials depend on the sampler seed and the batch size only, never on which worker finished
 first. The sampler is rebuilt for each batch with a seed drawn from (sampler_seed, batch
-index): a study resumed after an interruption asks what it would have asked. On resume, the
-trials of an interrupted batch (left RUNNING in the storage) are evaluated again with their
-stored parameters; finished trials are never repeated.
+index), and a batch is asked in a scratch copy of the study (in memory, holding the trials
+before the batch) before its trials are stored: the parameters of a batch depend only on the
+trials before it and its seed. On resume, the first batch with a trial left to run is asked
+again the same way: the trials of it already stored keep their parameters (they are the ones
+asked again), the missing ones are stored, and only the unfinished trials run. Whatever
+interrupted a study (the sampler, a run, a kill between storing two trials), the resumed study
+equals an uninterrupted one; finished trials are never repeated.
 
 Samplers: ``cmaes`` (CMA-ES from the middle of the ranges), ``tpe``, ``random``, and ``nsga2``
 for several objectives (a Pareto front). After every batch the outputs are rewritten:
-``trials.csv``, ``best.toml`` (a preset ``swarmlab run`` accepts: the base's data, the
-overrides and the best trial's values) and ``study.json``.
+``trials.csv`` (a row per trial, means over the seeds), ``trials_by_seed.csv`` (a row per
+trial and seed), ``best.toml`` (a preset ``swarmlab run`` accepts: the base's data, the
+overrides and the best trial's values) and ``study.json``; ``provenance.json`` says where the
+results came from (:mod:`server.provenance`).
 """
 
 from __future__ import annotations
@@ -39,8 +45,8 @@ import sim
 from server.studies import toml_out
 from server.studies.executors import Executor
 from server.studies.objective import Objective, Vasarhelyi2018, for_base
-from server.studies.spec import SpecError, TuneSpec
-from server.studies.sweep import write_csv
+from server.studies.spec import SpecError, TuneSpec, spec_difference
+from server.studies.sweep import run_summary, write_csv, write_provenance
 from sim.config import apply_overrides, read_preset
 
 STUDY_NAME = "swarmlab"
@@ -97,11 +103,17 @@ def distributions(spec: TuneSpec) -> dict[str, BaseDistribution]:
 
 
 def base_values(spec: TuneSpec) -> dict[str, Any]:
-    """The base configuration's value of each tuned key (trial 0)."""
-    config = spec.config_for({}).model_dump(mode="json")
+    """The base configuration's value of each tuned key (trial 0); a plug-in's parameter
+    that the base leaves out has its default."""
+    base = spec.config_for({})
+    config = base.model_dump(mode="json")
+    for name in {key.split(".")[1] for key in spec.params if key.startswith("plugins.")}:
+        params = base.algorithm_params(name)
+        if params is not None:
+            config["plugins"][name] = params.model_dump(mode="json")
     values = {}
     for key in spec.params:
-        value = reduce(lambda node, part: node[part], key.split("."), config)
+        value = reduce(lambda node, part: node.get(part, {}), key.split("."), config)
         if not isinstance(value, int | float) or isinstance(value, bool):
             raise SpecError(
                 f'params."{key}": the base has no number here ({value!r}); set one in overrides'
@@ -128,26 +140,57 @@ def make_sampler(spec: TuneSpec, seed: int) -> optuna.samplers.BaseSampler:
 
 
 def open_study(spec: TuneSpec, out: Path) -> optuna.Study:
-    """The study in ``out``: a new one (trial 0 = the base enqueued), or the one there if it
-    was made by the same spec (a SpecError otherwise)."""
+    """The study in ``out``: a new one, or the one there if ``spec`` is its spec or grows it
+    (:func:`check_growth`; a SpecError otherwise). A study there without a finished trial
+    gives way to a new one."""
     out.mkdir(parents=True, exist_ok=True)
-    fresh = not (out / DB_FILE).exists()
-    directions = ["maximize"] * len(spec.objectives())
-    study = optuna.create_study(
-        storage=open_storage(out),
+    storage = open_storage(out)
+    study = _create(spec, storage)
+    spec_json = spec.model_dump(mode="json")
+    stored = study.user_attrs.get("spec")
+    if stored is not None and stored != spec_json and not _finished(study):
+        optuna.delete_study(study_name=STUDY_NAME, storage=storage)
+        study, stored = _create(spec, storage), None
+    if stored is not None and stored != spec_json:
+        check_growth(stored, spec_json, len(_finished(study)), out)
+    if stored != spec_json:
+        study.set_user_attr("spec", spec_json)
+        study.set_user_attr("version", sim.__version__)
+    return study
+
+
+GROWABLE = ("trials", "title")
+"""Fields of a spec that may change in a study's folder: more trials continue the study."""
+
+
+def check_growth(stored: dict[str, Any], given: dict[str, Any], finished: int, out: Path) -> None:
+    """SpecError unless ``given`` grows the study of ``stored`` (as JSON data) that has
+    ``finished`` trials: only :data:`GROWABLE` fields differ, and ``trials`` is at least
+    ``finished``. Seeds cannot change: a trial's fitness is its mean over the seeds, and the
+    sampler chose every later trial from those means."""
+    if stored.get("seeds") != given.get("seeds"):
+        raise SpecError(
+            f"seeds: the study in {out} was tuned on seeds {stored.get('seeds')}; its seeds "
+            "cannot change (each fitness is a mean over them, and every trial was chosen from "
+            "those means): tune on other seeds with another --out"
+        )
+    fixed = {k: v for k, v in stored.items() if k not in GROWABLE}
+    differs = spec_difference(fixed, {k: v for k, v in given.items() if k not in GROWABLE})
+    if differs:
+        raise SpecError(f"{out}: holds a study of another spec ({differs}); choose another --out")
+    if given["trials"] < finished:
+        raise SpecError(f"trials: the study in {out} has {finished} finished trials already")
+
+
+def _create(spec: TuneSpec, storage: optuna.storages.BaseStorage) -> optuna.Study:
+    """The study of ``storage``, made if it has none."""
+    return optuna.create_study(
+        storage=storage,
         study_name=STUDY_NAME,
-        directions=directions,
+        directions=["maximize"] * len(spec.objectives()),
         load_if_exists=True,
         sampler=make_sampler(spec, batch_seed(spec.sampler_seed, 0)),
     )
-    spec_json = spec.model_dump(mode="json")
-    if fresh or "spec" not in study.user_attrs:
-        study.set_user_attr("spec", spec_json)
-        study.set_user_attr("version", sim.__version__)
-        study.enqueue_trial(base_values(spec))
-    elif study.user_attrs["spec"] != spec_json:
-        raise SpecError(f"{out}: holds a study of another spec; choose another --out")
-    return study
 
 
 def run_tune(
@@ -163,6 +206,7 @@ def run_tune(
     ``stop`` ends the study after the current batch (resume it later with the same call).
     """
     study = open_study(spec, out)
+    write_provenance(out, executor)
     v_ref = spec.config_for({}).swarm.v_ref
     objectives = for_base(spec.objectives(), v_ref)
     dists = distributions(spec)
@@ -173,21 +217,94 @@ def run_tune(
             progress(Progress(len(finished), spec.trials, _best_value(study, finished)))
 
     report()
-    interrupted = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-    if interrupted:
-        _evaluate(spec, study, [t.number for t in interrupted], objectives, executor)
-        write_outputs(spec, study, out)
-        report()
-    while len(study.trials) < spec.trials and not (stop is not None and stop.is_set()):
-        batch_index = len(study.trials) // spec.batch
-        study.sampler = make_sampler(spec, batch_seed(spec.sampler_seed, batch_index))
-        n = min(spec.batch, spec.trials - len(study.trials))
-        numbers = [study.ask(dists).number for _ in range(n)]
-        _evaluate(spec, study, numbers, objectives, executor)
+    while not (stop is not None and stop.is_set()):
+        numbers = pending_batch(spec, study)
+        if numbers is None:
+            break
+        study.sampler = make_sampler(spec, batch_seed(spec.sampler_seed, numbers[0] // spec.batch))
+        ask_batch(spec, study, numbers, dists)
+        finished = {t.number for t in _finished(study)}
+        todo = [n for n in numbers if n not in finished]
+        _evaluate(spec, study, todo, objectives, executor)
         write_outputs(spec, study, out)
         report()
     write_outputs(spec, study, out)
     return study
+
+
+def pending_batch(spec: TuneSpec, study: optuna.Study) -> list[int] | None:
+    """The trial numbers of the first batch with a trial left to run (batch ``k`` holds the
+    trials ``k * batch`` up to the next batch or ``spec.trials``), None when all have run."""
+    finished = {t.number for t in _finished(study)}
+    first = next((n for n in range(spec.trials) if n not in finished), None)
+    if first is None:
+        return None
+    start = first - first % spec.batch
+    return list(range(start, min(start + spec.batch, spec.trials)))
+
+
+def ask_batch(
+    spec: TuneSpec, study: optuna.Study, numbers: list[int], dists: dict[str, BaseDistribution]
+) -> None:
+    """Make the trials ``numbers`` (one batch, in order) exist in the storage with every
+    parameter: asked of ``study.sampler`` in a scratch study holding the trials before the
+    batch (trial 0, the base, enqueued there), then stored; trials of the batch stored
+    already keep what they have and get what they lack."""
+    stored = {t.number: t for t in study.get_trials(deepcopy=False)}
+    if all(n in stored and _asked(stored[n], dists) for n in numbers):
+        return
+    scratch = optuna.create_study(directions=study.directions, sampler=study.sampler)
+    scratch.add_trials([t for t in stored.values() if t.number < numbers[0]])
+    _copy_parent_cache(study, scratch)
+    if numbers[0] == 0:
+        scratch.enqueue_trial(base_values(spec))
+    for _ in numbers:
+        scratch.ask(dists)
+    for asked in scratch.get_trials(deepcopy=False)[numbers[0] :]:
+        if asked.number in stored:
+            _complete(study, stored[asked.number], asked)
+        else:
+            trial_id = study._storage.create_new_trial(study._study_id, template_trial=asked)
+            assert study._storage.get_trial_number_from_id(trial_id) == asked.number
+    _copy_parent_cache(scratch, study)
+
+
+def _copy_parent_cache(source: optuna.Study, target: optuna.Study) -> None:
+    """Copy the parent populations that a genetic sampler (NSGA-II) caches in its study's
+    attributes (as trial ids) from ``source`` to ``target`` where it has none, ids translated
+    through the trial numbers: the scratch study of a batch sees, and leaves, what the stored
+    study would have."""
+    prefix_of = getattr(target.sampler, "_get_parent_cache_key_prefix", None)
+    if prefix_of is None:
+        return
+    prefix = prefix_of()
+    number_of = {t._trial_id: t.number for t in source.get_trials(deepcopy=False)}
+    id_of = {t.number: t._trial_id for t in target.get_trials(deepcopy=False)}
+    present = target._storage.get_study_system_attrs(target._study_id)
+    for key, ids in source._storage.get_study_system_attrs(source._study_id).items():
+        if key.startswith(prefix) and key not in present:
+            translated = [id_of[number_of[i]] for i in ids]
+            target._storage.set_study_system_attr(target._study_id, key, translated)
+
+
+def _asked(trial: FrozenTrial, dists: dict[str, BaseDistribution]) -> bool:
+    """Whether a stored trial was asked to the end: it has every parameter and runs (or ran)."""
+    return trial.state != TrialState.WAITING and set(trial.params) >= set(dists)
+
+
+def _complete(study: optuna.Study, trial: FrozenTrial, asked: FrozenTrial) -> None:
+    """Give a stored trial what the scratch study asked for it and it lacks (parameters, the
+    sampler's attributes), and make it run."""
+    storage, trial_id = study._storage, trial._trial_id
+    for name, value in asked.params.items():
+        if name not in trial.params:
+            dist = asked.distributions[name]
+            storage.set_trial_param(trial_id, name, dist.to_internal_repr(value), dist)
+    for key, value in asked.system_attrs.items():
+        if key not in trial.system_attrs:
+            storage.set_trial_system_attr(trial_id, key, value)
+    if trial.state == TrialState.WAITING:
+        storage.set_trial_state_values(trial_id, TrialState.RUNNING)
 
 
 def _evaluate(
@@ -213,7 +330,7 @@ def _evaluate(
     for number in numbers:
         runs = results[number]
         values = [float(np.mean([o.value(r) for r in runs])) for o in objectives]
-        attrs = _trial_attrs(runs, objectives)
+        attrs = _trial_attrs(runs, spec.seeds, objectives, objective_names(spec))
         trial_id = trials[number]._trial_id
         for key, value in attrs.items():
             study._storage.set_trial_user_attr(trial_id, key, value)
@@ -223,12 +340,19 @@ def _evaluate(
             study.tell(number, state=TrialState.FAIL)
 
 
-def _trial_attrs(runs: list[dict[str, Any]], objectives: list[Objective]) -> dict[str, Any]:
-    """What trials.csv shows beside the fitness: wall time, where, the fitness terms."""
+def _trial_attrs(
+    runs: list[dict[str, Any]], seeds: list[int], objectives: list[Objective], names: list[str]
+) -> dict[str, Any]:
+    """What trials.csv shows beside the fitness (wall time, where, the fitness terms), and
+    ``by_seed``: the rows of trials_by_seed.csv (:func:`seed_record`) of the ``runs`` on
+    ``seeds``."""
     attrs: dict[str, Any] = {
         "wall_seconds": float(sum(r["wall_seconds"] for r in runs)),
         "where": " ".join(sorted({r["where"] for r in runs})),
         "seed_values": [[o.value(r) for o in objectives] for r in runs],
+        "by_seed": [
+            seed_record(seed, r, objectives, names) for seed, r in zip(seeds, runs, strict=True)
+        ],
     }
     vasarhelyi = next((o for o in objectives if isinstance(o, Vasarhelyi2018)), None)
     done = [r for r in runs if r["status"] == "done"]
@@ -240,6 +364,23 @@ def _trial_attrs(runs: list[dict[str, Any]], objectives: list[Objective]) -> dic
         for key in done[0]["phi"]:
             attrs[key] = float(np.mean([r["phi"][key] for r in done]))
     return attrs
+
+
+def seed_record(
+    seed: int, result: dict[str, Any], objectives: list[Objective], names: list[str]
+) -> dict[str, Any]:
+    """The run of a trial on ``seed`` as trials_by_seed.csv shows it: the seed, each
+    objective's value, the fitness terms and order parameters (vasarhelyi2018), the run's
+    summary and totals (as results.csv of a sweep), its wall time and where it ran."""
+    record: dict[str, Any] = {"seed": seed}
+    record.update({name: o.value(result) for name, o in zip(names, objectives, strict=True)})
+    vasarhelyi = next((o for o in objectives if isinstance(o, Vasarhelyi2018)), None)
+    if vasarhelyi is not None and result["status"] == "done":
+        record.update({k: v for k, v in vasarhelyi.terms(result).items() if k != "F"})
+        record.update(result["phi"])
+    record.update(run_summary(result))
+    record.update(wall_seconds=result["wall_seconds"], where=result["where"])
+    return record
 
 
 def _finished(study: optuna.Study) -> list[FrozenTrial]:
@@ -267,7 +408,7 @@ def trial_rows(spec: TuneSpec, study: optuna.Study) -> tuple[list[str], list[dic
         extra += [
             k
             for k in trial.user_attrs
-            if k not in ("wall_seconds", "where", "seed_values") and k not in extra
+            if k not in ("wall_seconds", "where", *PER_SEED) and k not in extra
         ]
     header = ["trial", "state", *names, *spec.params, *extra, "wall_seconds", "where"]
     rows = []
@@ -278,8 +419,26 @@ def trial_rows(spec: TuneSpec, study: optuna.Study) -> tuple[list[str], list[dic
         values = trial.values or [math.nan] * len(names)
         row.update(zip(names, values, strict=True))
         row.update(trial.params)
-        row.update({k: v for k, v in trial.user_attrs.items() if k != "seed_values"})
+        row.update({k: v for k, v in trial.user_attrs.items() if k not in PER_SEED})
         rows.append(row)
+    return header, rows
+
+
+PER_SEED = ("seed_values", "by_seed")
+"""Trial attributes of each seed's run, not columns of trials.csv."""
+
+
+def seed_rows(spec: TuneSpec, study: optuna.Study) -> tuple[list[str], list[dict[str, Any]]]:
+    """The header and rows of trials_by_seed.csv: a row per finished trial and seed (in the
+    spec's order of the seeds), its parameters and :func:`seed_record`."""
+    rows = []
+    for trial in study.get_trials(deepcopy=False):
+        if trial.state.is_finished():
+            base = {"trial": trial.number, "state": trial.state.name.lower(), **trial.params}
+            rows += [{**base, **record} for record in trial.user_attrs.get("by_seed", [])]
+    header = ["trial", "seed", "state", *objective_names(spec), *spec.params]
+    for row in rows:
+        header += [k for k in row if k not in header]
     return header, rows
 
 
@@ -303,9 +462,10 @@ def best_preset(spec: TuneSpec, trial: FrozenTrial) -> dict[str, Any]:
 
 
 def write_outputs(spec: TuneSpec, study: optuna.Study, out: Path) -> None:
-    """trials.csv, best.toml and study.json of the study as it stands."""
+    """trials.csv, trials_by_seed.csv, best.toml and study.json of the study as it stands."""
     header, rows = trial_rows(spec, study)
     write_csv(out / "trials.csv", header, rows)
+    write_csv(out / "trials_by_seed.csv", *seed_rows(spec, study))
     best = best_trials(spec, study)
     if best:
         text = toml_out.dumps(best_preset(spec, best[0]))
