@@ -9,6 +9,7 @@ import json
 import math
 import sys
 from collections.abc import Sequence
+from datetime import UTC, datetime
 from pathlib import Path
 
 from sim.config import ConfigError, load_config, preset_names, read_preset
@@ -64,7 +65,11 @@ def _parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override a parameter, e.g. --set swarm.nb_agents=50 (repeatable)",
     )
-    run.add_argument("--out", type=Path, help="folder for config.json, metrics.csv, trajectory.npz")
+    run.add_argument(
+        "--out",
+        type=Path,
+        help="folder for config.json, metrics.csv, trajectory.npz and provenance.json",
+    )
     run.add_argument(
         "--parquet",
         action="store_true",
@@ -162,6 +167,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return run_mission_command(args.preset, args.overrides, args.out, args.quiet)
     load_plugins(args.plugin)
     config = load_config(args.preset, args.overrides)
+    started = datetime.now(UTC)
     with thread_setting():  # numba's setting is the calling thread's: give it back
         _run_threads(getattr(args, "threads", None))
         simulation = Simulation(config)
@@ -169,8 +175,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _print_summary(record)
     if args.out is not None:
         from server.export import write_run_folder
+        from server.provenance import write_provenance_file
 
-        paths = write_run_folder(record, args.out)
+        paths = [*write_run_folder(record, args.out), write_provenance_file(args.out, started)]
         if args.parquet:
             from server.parquet import write_parquet
 

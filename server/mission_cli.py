@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from datetime import UTC, datetime
 from pathlib import Path
 
 from server.export import run_metadata
@@ -51,6 +52,7 @@ def run_mission_command(preset: str, overrides: list[str], out: Path | None, qui
     from tqdm import tqdm
 
     config = load_mission(preset, overrides)
+    started = datetime.now(UTC)
     with tqdm(
         total=config.sim.n_steps,
         unit="step",
@@ -66,7 +68,9 @@ def run_mission_command(preset: str, overrides: list[str], out: Path | None, qui
         record = run_mission(config, progress=progress)
     _print_summary(record)
     if out is not None:
-        for path in write_folder(record, out):
+        from server.provenance import write_provenance_file
+
+        for path in [*write_folder(record, out), write_provenance_file(out, started)]:
             print(f"wrote {path}")
     return 0
 

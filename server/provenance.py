@@ -8,6 +8,7 @@ that anything that writes results may call it.
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import platform
 import subprocess
 import sys
@@ -44,6 +45,13 @@ def provenance(started: datetime | None = None) -> dict[str, Any]:
         "command": sys.argv,
         "started": moment.isoformat(timespec="seconds").replace("+00:00", "Z"),
     }
+
+
+def write_provenance_file(folder: Path, started: datetime) -> Path:
+    """``folder/provenance.json`` of results whose making began at ``started``; its path."""
+    path = folder / "provenance.json"
+    path.write_text(json.dumps(provenance(started), indent=2), encoding="utf-8")
+    return path
 
 
 def package_version(name: str) -> str | None:

@@ -39,6 +39,9 @@ def test_run_writes_the_three_files(tmp_path, capsys):
     data = np.load(out / "trajectory.npz")
     assert data["pos"].shape == (11, 6, 3) and data["vel"].shape == (11, 6, 3)
     assert data["time"].shape == (11,)
+    origin = json.loads((out / "provenance.json").read_text())  # where the run came from
+    assert origin["swarmlab"] == meta["version"] and origin["packages"]["numba"]
+    assert origin["started"].endswith("Z") and origin["engine_threads"] >= 1
 
 
 def test_bad_override_names_the_field(capsys):

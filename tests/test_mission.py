@@ -126,6 +126,7 @@ def test_write_folder_and_command(tmp_path, capsys):
     code = run_mission_command("mission_follower", ["sim.end_time=0.5"], tmp_path / "cli", True)
     out = capsys.readouterr().out
     assert code == 0 and "fixed_wing / path_follower" in out and "states.csv" in out
+    assert json.loads((tmp_path / "cli" / "provenance.json").read_text())["git"] is not None
     assert math.isfinite(record.rtf)
 
 
