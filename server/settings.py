@@ -77,7 +77,16 @@ class Settings(BaseSettings):
     max_response_bytes: int = Field(
         50_000_000,
         ge=1_000,
-        description="Largest JSON trajectory response (413 naming max_frames above) [bytes]",
+        description="Largest JSON answer that grows with a run: metrics, trajectory, analysis "
+        "(413 naming the max_points or max_frames that fits) [bytes]",
+    )
+    heavy_read_bytes: int = Field(
+        4_000_000,
+        ge=0,
+        description="Size from which a read of a run's results is heavy (bounded below) [bytes]",
+    )
+    max_heavy_reads: int = Field(
+        2, ge=1, le=64, description="Heavy reads built at once (429 with Retry-After past it)"
     )
     max_store_bytes: int = Field(
         2_000_000_000,

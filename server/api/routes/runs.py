@@ -21,7 +21,7 @@ from server.api.columnar import (
     trajectory_json_bytes,
 )
 from server.api.columnar import window as time_window
-from server.api.deps import ManagerDep, SettingsDep, StoreDep
+from server.api.deps import HeavyReadsDep, ManagerDep, SettingsDep, StoreDep
 from server.api.errors import (
     RETRY_AFTER,
     STORE_FULL,
@@ -31,6 +31,13 @@ from server.api.errors import (
     series_names,
 )
 from server.api.guard import published
+from server.api.limits import (
+    analysis_json_bytes,
+    csv_bytes,
+    largest_fitting,
+    metrics_json_bytes,
+    refuse_past_limit,
+)
 from server.api.schemas import (
     ColumnarSeries,
     RunAccepted,
@@ -47,7 +54,9 @@ from server.export import write_run_folder
 from server.runs import QueueFull, check_limits
 from server.settings import Settings
 from server.store import FINAL_STATUSES, READ_BUFFER_BYTES, BlobFile
-from sim.config import Config, ConfigError, apply_overrides, read_preset
+from sim.config import Config, ConfigError, apply_overrides, read_preset, validate_config
+from sim.maps import world_of
+from sim.metrics import METRIC_NAMES
 
 NO_RUN = {404: error_response("No run with this id")}
 NO_RESULTS = {
@@ -58,6 +67,9 @@ NO_RESULTS = {
 }
 
 router = APIRouter(prefix="/api/runs", tags=["runs"], route_class=StrictJSONRoute)
+
+MAX_ANALYSIS_POINTS = 100_000
+"""Largest ``max_points`` of ``/analysis``."""
 
 TimeBound = Annotated[float | None, Query(allow_inf_nan=False, description="[s]")]
 
@@ -195,18 +207,29 @@ def get_run(
     return run
 
 
+TOO_LARGE = error_response(
+    "The answer would pass SWARMLAB_MAX_RESPONSE_BYTES; the detail names the largest "
+    "value of the parameter that fits"
+)
+BUSY = error_response("SWARMLAB_MAX_HEAVY_READS large reads are in progress", headers=RETRY_AFTER)
+
+
 @router.get(
     "/{run_id}/metrics",
     response_model=ColumnarSeries,
     responses={
         **NO_RESULTS,
+        413: TOO_LARGE,
         422: {"description": "A bad query: an unknown series, t_max below t_min..."},
+        429: BUSY,
     },
 )
 @published
 def get_metrics(
     run_id: str,
     store: StoreDep,
+    settings: SettingsDep,
+    heavy_reads: HeavyReadsDep,
     series: Annotated[
         SeriesNames | None,
         Query(description="Series to return (repeat or comma-separate; default: all)"),
@@ -217,7 +240,11 @@ def get_metrics(
     ] = None,
     max_points: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
 ) -> Response:
-    """Metric time series, columnar: ``{"time": [...], "order": [...], ...}``; NaN is null."""
+    """Metric time series, columnar: ``{"time": [...], "order": [...], ...}``; NaN is null.
+
+    413 when the answer would pass the response limit (the detail names the largest
+    ``max_points`` that fits); 429 when it is large and the heavy reads are all taken.
+    """
     names = series_names(series)
     if t_min is not None and t_max is not None and t_min > t_max:
         raise RequestValidationError(
@@ -229,7 +256,20 @@ def get_metrics(
     if data is None:
         raise HTTPException(404, f"run {run_id} has no series ({run['status']}: {run['error']})")
     index = time_window(data["time"], t_min=t_min, t_max=t_max, max_points=max_points)
-    return json_response(columns(data, names, index))
+    size = metrics_json_bytes(len(index), len(names))
+    limit = settings.max_response_bytes
+    fit = largest_fitting(lambda n: metrics_json_bytes(n, len(names)), limit, 2, len(index))
+    refuse_past_limit(
+        f"the {len(index)} samples of {len(names)} series",
+        size,
+        limit,
+        "max_points",
+        fit,
+        f"ask for fewer series, or download them whole with GET /api/runs/{run_id}/export"
+        "?format=csv",
+    )
+    with heavy_reads.hold(size, f"the metrics of run {run_id}"):
+        return json_response(columns(data, names, index))
 
 
 @router.get(
@@ -241,12 +281,14 @@ def get_metrics(
             "The answer would pass SWARMLAB_MAX_RESPONSE_BYTES; the detail names the largest "
             "max_frames that fits and the NPZ export"
         ),
+        429: BUSY,
     },
 )
 def get_trajectory(
     run_id: str,
     store: StoreDep,
     settings: SettingsDep,
+    heavy_reads: HeavyReadsDep,
     max_frames: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
     t_min: TimeBound = None,
     t_max: TimeBound = None,
@@ -254,7 +296,8 @@ def get_trajectory(
     """Sampled positions and velocities (NED), thinned to ``max_frames`` samples on request.
 
     413 when the answer would pass the server's response limit: the detail names the largest
-    ``max_frames`` that fits and the NPZ export, which has no limit.
+    ``max_frames`` that fits and the NPZ export, which has no limit. 429 when it is large and
+    the heavy reads are all taken.
     """
     run = _get(store, run_id)
     _require_results(run)
@@ -265,14 +308,16 @@ def get_trajectory(
         time = trajectory.time[: trajectory.frames]
         index = time_window(time, t_min=t_min, t_max=t_max, max_points=max_frames)
         _check_response_size(run_id, len(index), trajectory.agents, settings.max_response_bytes)
-        return json_response(
-            {
-                "time": to_json_list(time[index]),
-                "pos": to_json_list(trajectory.frames_of("pos", index)),
-                "vel": to_json_list(trajectory.frames_of("vel", index)),
-                "colours": trajectory.colours.tolist(),
-            }
-        )
+        size = trajectory_json_bytes(len(index), trajectory.agents)
+        with heavy_reads.hold(size, f"the trajectory of run {run_id}"):
+            return json_response(
+                {
+                    "time": to_json_list(time[index]),
+                    "pos": to_json_list(trajectory.frames_of("pos", index)),
+                    "vel": to_json_list(trajectory.frames_of("vel", index)),
+                    "colours": trajectory.colours.tolist(),
+                }
+            )
 
 
 def _check_response_size(run_id: str, frames: int, agents: int, limit: int) -> None:
@@ -297,24 +342,54 @@ def _check_response_size(run_id: str, frames: int, agents: int, limit: int) -> N
     responses={
         200: {"description": "Series, reference lines, top-view trajectories and cylinders"},
         **NO_RESULTS,
+        413: TOO_LARGE,
+        429: BUSY,
     },
 )
 def get_analysis(
-    run_id: str, store: StoreDep, max_points: Annotated[int, Query(ge=2, le=100_000)] = 2000
+    run_id: str,
+    store: StoreDep,
+    settings: SettingsDep,
+    heavy_reads: HeavyReadsDep,
+    max_points: Annotated[int, Query(ge=2, le=MAX_ANALYSIS_POINTS)] = 2000,
 ) -> Response:
     """The data of SwarmLab's offline analysis plots (``swarmlab plot``): series, reference
     lines (d_ref, 2 r_coll, r, v_ref, max_v, max_a), top-view trajectories [east, north] and
-    cylinders; NaN is null."""
+    cylinders; NaN is null.
+
+    413 when the answer would pass the response limit (the detail names the largest
+    ``max_points`` that fits); 429 when it is large and the heavy reads are all taken.
+    """
     from server.figures import analysis_data, analysis_step
 
-    record = _record(store, run_id, with_trajectory=False)  # frames: only those kept, below
-    step = analysis_step(len(record.time), max_points)
+    run = _get(store, run_id)
+    _require_results(run)
     trajectory = store.open_trajectory(run_id)
-    if trajectory is None:  # deleted since
-        raise HTTPException(404, f"run {run_id} has no results")
+    if trajectory is None:
+        raise HTTPException(404, f"run {run_id} has no results ({run['status']})")
     with trajectory:
-        positions = trajectory.frames_of("pos", np.arange(0, trajectory.frames, step))
-    return json_response(analysis_data(record, max_points=max_points, positions=positions))
+        samples, frames, agents = len(trajectory.time), trajectory.frames, trajectory.agents
+        cylinders = len(world_of(validate_config(run["config"])).cylinders)
+
+        def size_of(points: int) -> int:
+            step = analysis_step(samples, points)
+            kept, kept_frames = -(-samples // step), -(-frames // step)
+            return analysis_json_bytes(kept, kept_frames, agents, len(METRIC_NAMES), cylinders)
+
+        size, limit = size_of(max_points), settings.max_response_bytes
+        refuse_past_limit(
+            f"the analysis of {samples} samples x {agents} agents",
+            size,
+            limit,
+            "max_points",
+            largest_fitting(size_of, limit, 2, MAX_ANALYSIS_POINTS),
+            f"download the trajectory with GET /api/runs/{run_id}/export?format=npz",
+        )
+        with heavy_reads.hold(size, f"the analysis of run {run_id}"):
+            record = _record(store, run_id, with_trajectory=False)  # frames: those kept only
+            step = analysis_step(len(record.time), max_points)
+            positions = trajectory.frames_of("pos", np.arange(0, frames, step))
+            return json_response(analysis_data(record, max_points=max_points, positions=positions))
 
 
 @router.post(
@@ -372,14 +447,20 @@ def _record(store: StoreDep, run_id: str, *, with_trajectory: bool = True) -> An
             },
         },
         **NO_RESULTS,
+        429: BUSY,
     },
 )
 def export_run(
-    run_id: str, store: StoreDep, format: Literal["csv", "npz", "json"] = "csv"
+    run_id: str,
+    store: StoreDep,
+    heavy_reads: HeavyReadsDep,
+    format: Literal["csv", "npz", "json"] = "csv",
 ) -> Response:
     """The files of ``swarmlab run --out``: metrics.csv, trajectory.npz or config.json.
 
-    The NPZ is the stored trajectory blob, streamed in chunks (any size, little memory).
+    The NPZ is the stored trajectory blob, streamed in chunks (any size, little memory, no
+    decoding: it takes no heavy-read slot). A large CSV is built holding one (429 when they
+    are all taken). Exports have no response limit.
     """
     name, media = EXPORT_FILES[format]
     disposition = f'attachment; filename="{run_id}-{name}"'
@@ -388,7 +469,11 @@ def export_run(
         headers = {"Content-Disposition": disposition, "Content-Length": str(file.size)}
         return StreamingResponse(_chunks(file), media_type=media, headers=headers)
     record = _record(store, run_id, with_trajectory=False)
-    with tempfile.TemporaryDirectory(prefix="swarmlab-export-") as folder:
+    size = csv_bytes(len(record.time), len(record.series)) if format == "csv" else 0
+    with (
+        heavy_reads.hold(size, f"the {name} of run {run_id}"),
+        tempfile.TemporaryDirectory(prefix="swarmlab-export-") as folder,
+    ):
         write_run_folder(record, Path(folder))
         content = (Path(folder) / name).read_bytes()
     return Response(content, media_type=media, headers={"Content-Disposition": disposition})

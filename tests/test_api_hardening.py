@@ -1,0 +1,143 @@
+"""The API under pressure: reads that grow with a run are bounded in size and in number."""
+
+from __future__ import annotations
+
+import re
+import threading
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from server.api import create_app
+from server.api.limits import HeavyReads, largest_fitting, metrics_json_bytes
+from server.store import RunStore, StoredTrajectory
+from sim.metrics import METRIC_NAMES
+from tests.test_api_limits import make_settings, store_record, synthetic_record
+
+LIMIT = 20_000
+"""Response limit of the small-run tests [bytes]."""
+
+
+def fitting_value(detail: str, parameter: str) -> int:
+    """The value a 413's detail says fits: ``<parameter> ≤ <value> fits``."""
+    match = re.search(rf"{parameter} ≤ (\d+) fits", detail)
+    assert match, detail
+    return int(match.group(1))
+
+
+@pytest.fixture
+def small_run(tmp_path):
+    """A client with a 20 kB response limit and a stored run of 50 samples x 10 agents."""
+    settings = make_settings(tmp_path, max_response_bytes=LIMIT)
+    run_id = store_record(RunStore(settings.db_path), synthetic_record(50, 10))
+    with TestClient(create_app(settings)) as client:
+        yield client, run_id
+
+
+# ------------------------------------------------------------------------- response limit
+
+
+def test_an_analysis_past_the_response_limit_is_413_naming_the_max_points_that_fits(small_run):
+    client, run_id = small_run
+    refused = client.get(f"/api/runs/{run_id}/analysis")
+    assert refused.status_code == 413
+    detail = refused.json()["detail"]
+    assert "SWARMLAB_MAX_RESPONSE_BYTES" in detail and "export?format=npz" in detail
+    fit = fitting_value(detail, "max_points")
+    served = client.get(f"/api/runs/{run_id}/analysis", params={"max_points": fit})
+    assert served.status_code == 200 and len(served.content) <= LIMIT
+    assert len(served.json()["time"]) <= fit
+    too_many = client.get(f"/api/runs/{run_id}/analysis", params={"max_points": fit + 1})
+    assert too_many.status_code == 413
+
+
+def test_metrics_past_the_response_limit_are_413_naming_the_max_points_that_fits(small_run):
+    client, run_id = small_run
+    refused = client.get(f"/api/runs/{run_id}/metrics")
+    assert refused.status_code == 413
+    detail = refused.json()["detail"]
+    assert "SWARMLAB_MAX_RESPONSE_BYTES" in detail and "export?format=csv" in detail
+    fit = fitting_value(detail, "max_points")
+    served = client.get(f"/api/runs/{run_id}/metrics", params={"max_points": fit})
+    assert served.status_code == 200 and len(served.content) <= LIMIT
+    assert len(served.json()["time"]) <= fit
+    one_series = client.get(f"/api/runs/{run_id}/metrics", params={"series": "order"})
+    assert one_series.status_code == 200  # fewer series fit whole
+
+
+def test_the_metrics_bound_holds_for_the_longest_numbers(tmp_path):
+    settings = make_settings(tmp_path)
+    record = synthetic_record(40, 3)
+    for name in METRIC_NAMES:
+        record.series[name][:] = -1.2345678901234567e-300
+    record.time[:] = -1.2345678901234567e-300
+    run_id = store_record(RunStore(settings.db_path), record)
+    with TestClient(create_app(settings)) as client:
+        body = client.get(f"/api/runs/{run_id}/metrics").content
+    assert len(body) <= metrics_json_bytes(40, len(METRIC_NAMES))
+
+
+def test_the_largest_fitting_value_is_found_by_bisection():
+    assert largest_fitting(lambda n: 10 * n, 95, 2, 1000) == 9
+    assert largest_fitting(lambda n: 10 * n, 10_000, 2, 1000) == 1000
+    assert largest_fitting(lambda n: 10 * n, 19, 2, 1000) is None
+
+
+# ------------------------------------------------------------------------- heavy reads
+
+
+class BlockedFrames:
+    """Makes every read of stored frames wait until :meth:`release` (30 s at most)."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        self.entered = threading.Event()
+        self.released = threading.Event()
+        original = StoredTrajectory.frames_of
+
+        def frames_of(trajectory: StoredTrajectory, *args: Any) -> Any:
+            self.entered.set()
+            assert self.released.wait(30), "the test never released the read"
+            return original(trajectory, *args)
+
+        monkeypatch.setattr(StoredTrajectory, "frames_of", frames_of)
+
+    def release(self) -> None:
+        self.released.set()
+
+
+def test_heavy_reads_past_the_bound_are_429_with_retry_after(tmp_path, monkeypatch):
+    settings = make_settings(tmp_path, max_heavy_reads=1, heavy_read_bytes=0)
+    run_id = store_record(RunStore(settings.db_path), synthetic_record(20, 4))
+    blocked = BlockedFrames(monkeypatch)
+    with TestClient(create_app(settings)) as client:
+        first: dict[str, Any] = {}
+        reader = threading.Thread(
+            target=lambda: first.update(
+                response=client.get(f"/api/runs/{run_id}/trajectory", params={"max_frames": 5})
+            )
+        )
+        reader.start()
+        try:
+            assert blocked.entered.wait(30), "the first read never started"
+            for path in ("analysis", "metrics", "export?format=csv"):
+                busy = client.get(f"/api/runs/{run_id}/{path}")
+                assert busy.status_code == 429, path
+                assert int(busy.headers["Retry-After"]) >= 1
+                assert "SWARMLAB_MAX_HEAVY_READS" in busy.json()["detail"]
+            assert client.get(f"/api/runs/{run_id}").status_code == 200  # not a heavy read
+            assert client.get("/api/health").status_code == 200
+        finally:
+            blocked.release()
+            reader.join(30)
+        assert first["response"].status_code == 200
+        assert client.get(f"/api/runs/{run_id}/analysis").status_code == 200  # slot freed
+
+
+def test_small_reads_take_no_slot():
+    reads = HeavyReads(1, threshold=1000)
+    with reads.hold(1000, "a small read"), reads.hold(1000, "another"):
+        assert reads.busy == 0
+    with reads.hold(1001, "a large read"):
+        assert reads.busy == 1
+    assert reads.busy == 0
