@@ -16,6 +16,18 @@ between two steps and ends ``failed`` with its samples so far; a worker still bu
 take the store past its quota (:class:`~server.store.StoreFull`) is stored as a ``failed`` run
 without series or trajectory, with the reason.
 
+A store that cannot be written (a full disk: :class:`~server.store.StoreWriteError`) stops
+nothing for good: a dispatcher that cannot mark a run running puts it back at the head of the
+queue and tries again every ``store_retry`` seconds; one that cannot store a result tries
+again after ``store_retry`` seconds, and from then on, when the result still cannot be
+written, stores the run ``failed`` with the store's error and no series or trajectory (a
+small write may fit where the result does not); while the store takes no write at all, it
+keeps trying, so queued runs start and the running one ends once the store can be written
+again. While the queue is empty, dispatcher 0 checks every ``store_retry`` seconds whether a
+store that failed a write takes one again (:meth:`~server.store.RunStore.check_writable`).
+A dispatcher logs any other error, fails its run if it can, and goes on: it never ends
+before :meth:`RunManager.close`.
+
 Shutdown: running runs are asked to stop, get ``settings.shutdown_grace`` seconds, and end
 ``interrupted`` (with their samples so far); queued runs stay queued in the store and start
 again with the next server. At start-up, runs the store still lists as ``running`` (the
@@ -40,7 +52,7 @@ from multiprocessing.synchronize import Event
 from typing import Any
 
 from server.settings import Settings
-from server.store import NewRun, RunResult, RunStore, StoreFull, new_run_id
+from server.store import NewRun, RunResult, RunStore, StoreFull, StoreWriteError, new_run_id
 from sim.config import Config, ConfigError, validate_config
 from sim.parallel import auto_threads
 from sim.simulation import Simulation, SimulationDiverged
@@ -55,6 +67,9 @@ POLL_SECONDS = 0.2
 
 WALL_GRACE_SECONDS = 30.0
 """Time a worker gets to stop a run past its wall-time limit before it is killed [s]."""
+
+STORE_RETRY_SECONDS = 5.0
+"""Wait before a dispatcher tries again a write that the store could not make [s]."""
 
 
 class QueueFull(RuntimeError):
@@ -206,14 +221,22 @@ class RunManager:
         settings: ``workers``, ``max_queued``, ``max_run_wall_seconds`` and ``shutdown_grace``
             are read.
         wall_grace: seconds a worker gets, past a run's wall-time limit, before it is killed.
+        store_retry: seconds between two tries of a write the store could not make
+            (default: STORE_RETRY_SECONDS).
     """
 
     def __init__(
-        self, store: RunStore, settings: Settings, *, wall_grace: float = WALL_GRACE_SECONDS
+        self,
+        store: RunStore,
+        settings: Settings,
+        *,
+        wall_grace: float = WALL_GRACE_SECONDS,
+        store_retry: float | None = None,
     ) -> None:
         self.store = store
         self.settings = settings
         self.wall_grace = wall_grace
+        self.store_retry = STORE_RETRY_SECONDS if store_retry is None else store_retry
         self._ctx = mp.get_context("spawn")
         self._cond = threading.Condition()
         self._queue: deque[str] = deque()
@@ -302,9 +325,9 @@ class RunManager:
         """Cancel a queued or running run: ``"cancelled"`` (it was queued), ``"cancelling"``
         (the worker is told to stop) or None (the run is not active here)."""
         with self._cond:
-            if run_id in self._queue:
-                self._queue.remove(run_id)
+            if run_id in self._queue:  # stored first: a failed write leaves it queued
                 self.store.set_status(run_id, "cancelled", "cancelled before it started")
+                self._queue.remove(run_id)
                 return "cancelled"
             for slot in self._slots:
                 if slot.run_id == run_id:
@@ -327,7 +350,7 @@ class RunManager:
         return int(min(3600, max(1, math.ceil(mean / len(self._slots)))))
 
     def stats(self) -> dict[str, int]:
-        """Queued runs, running runs, live worker processes."""
+        """Queued runs, running runs, live worker processes, live dispatcher threads."""
         with self._cond:
             return {
                 "queued": len(self._queue),
@@ -336,6 +359,7 @@ class RunManager:
                     s.process is not None and s.process.is_alive() for s in self._slots
                 ),
                 "workers": len(self._slots),
+                "dispatchers_alive": sum(thread.is_alive() for thread in self._threads),
             }
 
     def worker_pid(self, run_id: str) -> int | None:
@@ -349,25 +373,51 @@ class RunManager:
     # ------------------------------------------------------------------ dispatching
 
     def _dispatch(self, slot: _Slot) -> None:
-        while True:
-            with self._cond:
-                while not self._queue and not self._closing:
-                    self._cond.wait()
-                if self._closing:
-                    return
-                run_id = self._queue.popleft()
-                slot.run_id, slot.interrupt = run_id, False
-                slot.cancel.clear()
+        """Body of a dispatcher thread: run the queue's runs on ``slot`` until close."""
+        while (run_id := self._next_run(slot)) is not None:
             try:
                 self._execute(slot, run_id)
-            except Exception as err:  # the store or a pipe failed: record it, keep serving
+            except Exception as err:  # a pipe or the store failed: record it, keep serving
                 log.exception("dispatcher error", extra={"run_id": run_id})
-                self.store.set_status(run_id, "failed", f"server error: {err}")
+                self._fail_if_possible(run_id, f"server error: {err}")
                 self._stop_worker(slot)
             finally:
                 with self._cond:
                     slot.run_id = None
                 self._progress.pop(run_id, None)
+
+    def _next_run(self, slot: _Slot) -> str | None:
+        """Wait for a queued run and give it to ``slot`` (None once closing). While waiting,
+        dispatcher 0 wakes every ``store_retry`` seconds to check whether a store that failed
+        a write takes writes again."""
+        watcher = slot.index == 0
+        while True:
+            with self._cond:
+                if not self._queue and not self._closing:
+                    self._cond.wait(self.store_retry if watcher else None)
+                probe = watcher and self.store.write_error is not None
+                if self._closing:
+                    return None
+                if self._queue:
+                    run_id = self._queue.popleft()
+                    slot.run_id, slot.interrupt = run_id, False
+                    slot.cancel.clear()
+                    return run_id
+            if probe:
+                self.store.check_writable()
+
+    def _fail_if_possible(self, run_id: str, reason: str) -> None:
+        """Mark a run failed; a store that cannot take it is logged (the run is then marked
+        interrupted at the next start)."""
+        try:
+            self.store.set_status(run_id, "failed", reason)
+        except Exception:
+            log.exception("could not mark the run failed", extra={"run_id": run_id})
+
+    def _wait_for_store(self) -> bool:
+        """Wait ``store_retry`` seconds before writing again; False when closing."""
+        with self._cond:
+            return not self._cond.wait_for(lambda: self._closing, self.store_retry)
 
     def _execute(self, slot: _Slot, run_id: str) -> None:
         run = self.store.get(run_id)
@@ -375,7 +425,14 @@ class RunManager:
             return  # deleted or cancelled while queued
         self._ensure_worker(slot)
         assert slot.conn is not None
-        self.store.mark_running(run_id)
+        try:
+            self.store.mark_running(run_id)
+        except StoreWriteError:
+            log.warning("run not started: the store cannot be written", extra={"run_id": run_id})
+            with self._cond:
+                self._queue.appendleft(run_id)  # still queued in the store too
+            self._wait_for_store()
+            return
         self._progress[run_id] = 0.0
         log.info("run started", extra={"run_id": run_id, "worker": slot.index})
         started = time.monotonic()
@@ -383,7 +440,7 @@ class RunManager:
         result = self._await_result(slot, run_id, started)
         if slot.interrupt:
             result.status, result.error = "interrupted", "the server shut down during the run"
-        result = self._finish(run_id, result)
+        result = self._store_result(run_id, result)
         self._durations.append(time.monotonic() - started)
         log.info(
             "run ended",
@@ -394,6 +451,34 @@ class RunManager:
                 "wall_seconds": round(result.wall_seconds, 3),
             },
         )
+
+    def _store_result(self, run_id: str, result: RunResult) -> RunResult:
+        """Store a result and return what was stored, trying again while the store cannot be
+        written: the result itself twice, ``store_retry`` seconds apart, then on every try
+        the run ``failed`` with the store's error and no data when the result still does not
+        fit. Gives up at close (the run is marked interrupted at the next start)."""
+        tries = 0
+        while True:
+            try:
+                return self._finish(run_id, result)
+            except StoreWriteError as err:
+                tries += 1
+                log.warning("result not stored", extra={"run_id": run_id, "tries": tries})
+                failed = replace(
+                    result,
+                    status="failed",
+                    error=f"the run's results could not be stored: {err}",
+                    series_blob=None,
+                    trajectory_blob=None,
+                )
+                if tries > 1:
+                    try:
+                        self.store.finish(run_id, failed)
+                        return failed
+                    except StoreWriteError:
+                        pass
+                if not self._wait_for_store():
+                    return failed
 
     def _finish(self, run_id: str, result: RunResult) -> RunResult:
         """Store a result and return it; one past the store's quota is stored as a ``failed``

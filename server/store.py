@@ -25,12 +25,18 @@ stream, keeping only the frames asked for.
 
 Quota: with ``max_bytes``, a result that would take the series and trajectory blobs past it is
 refused with :class:`StoreFull`; the check reads ``results_size``, not the blobs.
+
+Write failures: a write that SQLite cannot make (a full disk, a file past its size limit, a
+read-only file) raises :class:`StoreWriteError`, naming the file and what failed; the store
+keeps the last one in :attr:`RunStore.write_error` until a write succeeds again. A failed
+COMMIT's rollback never hides its error (SQLite may have rolled back on its own).
 """
 
 from __future__ import annotations
 
 import io
 import json
+import logging
 import math
 import sqlite3
 import threading
@@ -39,7 +45,7 @@ import uuid
 import weakref
 import zipfile
 from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -50,6 +56,8 @@ import numpy.typing as npt
 
 import sim
 from sim.record import RunRecord
+
+log = logging.getLogger(__name__)
 
 STATUSES = ("queued", "running", "done", "failed", "cancelled", "interrupted")
 """Every status a run can have; the last four are final."""
@@ -145,6 +153,59 @@ LARGEST_LISTED = 3
 
 class StoreError(RuntimeError):
     """The database cannot be used (for instance, its schema is newer than this code)."""
+
+
+class StoreWriteError(StoreError):
+    """The store's file cannot be written: its disk is full, it is past a file size limit, it
+    is read-only... The message names the file, what failed and SQLite's error."""
+
+    def __init__(self, path: Path, action: str, cause: sqlite3.Error) -> None:
+        self.path, self.action, self.cause = path, action, cause
+        super().__init__(
+            f"the run store {path} cannot be written: {action} failed with '{cause}' (is its "
+            "disk full, or the file past a size limit?); runs wait and go on once it can be "
+            "written again"
+        )
+
+
+WRITE_FAILURES = ("SQLITE_IOERR", "SQLITE_FULL", "SQLITE_READONLY", "SQLITE_CANTOPEN")
+"""SQLite error codes (``sqlite_errorname``, prefixes) of a file that cannot be written."""
+
+WRITE_FAILURE_MESSAGES = (
+    "disk i/o error",
+    "database or disk is full",
+    "readonly database",
+    "unable to open database file",
+)
+"""The messages of the same errors (when the error carries no code)."""
+
+
+def is_write_failure(err: BaseException) -> bool:
+    """Whether ``err`` says the database file cannot be written (not a busy lock, not a bug)."""
+    if not isinstance(err, sqlite3.OperationalError):
+        return False
+    name = getattr(err, "sqlite_errorname", None) or ""
+    return name.startswith(WRITE_FAILURES) or any(
+        message in str(err).lower() for message in WRITE_FAILURE_MESSAGES
+    )
+
+
+@contextmanager
+def transaction(conn: sqlite3.Connection) -> Iterator[None]:
+    """``BEGIN IMMEDIATE`` ... ``COMMIT``, rolled back on an error, which is re-raised as it
+    was: SQLite may have rolled back already (a failed COMMIT on a full disk), and a rollback
+    that fails is only noted on the error."""
+    conn.execute("BEGIN IMMEDIATE")
+    try:
+        yield
+        conn.execute("COMMIT")
+    except BaseException as err:
+        if conn.in_transaction:
+            try:
+                conn.execute("ROLLBACK")
+            except sqlite3.Error as rollback_error:
+                err.add_note(f"the rollback failed too: {rollback_error}")
+        raise
 
 
 class StoreFull(RuntimeError):
@@ -375,6 +436,7 @@ class RunStore:
         self._open: weakref.WeakSet[_ThreadConnection | BlobFile] = weakref.WeakSet()
         self._lock = threading.Lock()  # guards _open and _closed
         self._closed = False
+        self._write_error: str | None = None
         try:
             self._migrate()
         except BaseException:
@@ -436,16 +498,11 @@ class RunStore:
         conn.execute("PRAGMA journal_mode = WAL")
         if self._checked_version(conn) == SCHEMA_VERSION:
             return
-        conn.execute("BEGIN IMMEDIATE")  # so one process migrates; the others find it done
-        try:
+        with transaction(conn):  # immediate: one process migrates; the others find it done
             for version in range(self._checked_version(conn) + 1, SCHEMA_VERSION + 1):
                 for statement in _statements(MIGRATIONS[version - 1]):
                     conn.execute(statement)
                 conn.execute(f"PRAGMA user_version = {version}")
-            conn.execute("COMMIT")
-        except BaseException:
-            conn.execute("ROLLBACK")
-            raise
 
     def _checked_version(self, conn: sqlite3.Connection) -> int:
         """The file's schema version; StoreError when it is newer than this code's."""
@@ -464,55 +521,90 @@ class RunStore:
 
     # ------------------------------------------------------------------ writing
 
+    @property
+    def write_error(self) -> str | None:
+        """The message of the last :class:`StoreWriteError` (None once a write succeeded
+        since)."""
+        return self._write_error
+
+    @contextmanager
+    def _writing(self, action: str) -> Iterator[sqlite3.Connection]:
+        """This thread's connection for a write described by ``action`` ("queueing run x"):
+        a failure to write the file becomes :class:`StoreWriteError` and is kept in
+        :attr:`write_error`; a success clears it."""
+        try:
+            yield self._conn()
+        except sqlite3.OperationalError as err:
+            if not is_write_failure(err):
+                raise
+            failure = StoreWriteError(self.path, action, err)
+            self._write_error = str(failure)
+            log.error("store write failed", extra={"path": str(self.path), "action": action})
+            raise failure from err
+        self._write_error = None
+
+    def check_writable(self) -> bool:
+        """Write the quota's row unchanged (one page) to learn whether the file takes writes
+        again; clears :attr:`write_error` when it does."""
+        try:
+            with self._writing("a test write"), transaction(self._conn()):
+                self._conn().execute("UPDATE results_size SET bytes = bytes")
+        except StoreWriteError:
+            return False
+        return True
+
     def create(self, run: NewRun) -> None:
         """Insert a new run (status ``queued`` unless given)."""
         cfg = run.config
-        self._conn().execute(
-            "INSERT INTO runs (id, created_at, status, source, preset, title, algorithm, "
-            "dynamics, nb_agents, end_time, seed, config, overrides) "
-            "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            (
-                run.id,
-                time.time(),
-                run.status,
-                run.source,
-                run.preset,
-                cfg.get("title", ""),
-                cfg["swarm"]["algorithm"],
-                cfg["swarm"]["dynamics"],
-                cfg["swarm"]["nb_agents"],
-                cfg["sim"]["end_time"],
-                cfg["sim"]["seed"],
-                json.dumps(cfg),
-                json.dumps(run.overrides),
-            ),
+        row = (
+            run.id,
+            time.time(),
+            run.status,
+            run.source,
+            run.preset,
+            cfg.get("title", ""),
+            cfg["swarm"]["algorithm"],
+            cfg["swarm"]["dynamics"],
+            cfg["swarm"]["nb_agents"],
+            cfg["sim"]["end_time"],
+            cfg["sim"]["seed"],
+            json.dumps(cfg),
+            json.dumps(run.overrides),
         )
+        with self._writing(f"queueing run {run.id}") as conn:
+            conn.execute(
+                "INSERT INTO runs (id, created_at, status, source, preset, title, algorithm, "
+                "dynamics, nb_agents, end_time, seed, config, overrides) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                row,
+            )
 
     def mark_running(self, run_id: str) -> None:
         """A worker took the run."""
-        self._conn().execute(
-            "UPDATE runs SET status = 'running', started_at = ? WHERE id = ?",
-            (time.time(), run_id),
-        )
+        with self._writing(f"starting run {run_id}") as conn:
+            conn.execute(
+                "UPDATE runs SET status = 'running', started_at = ? WHERE id = ?",
+                (time.time(), run_id),
+            )
 
     def set_status(self, run_id: str, status: str, error: str | None = None) -> None:
         """Set a status (and reason); final statuses also set the finish time."""
         finished = time.time() if status in FINAL_STATUSES else None
-        self._conn().execute(
-            "UPDATE runs SET status = ?, error = ?, finished_at = COALESCE(?, finished_at) "
-            "WHERE id = ?",
-            (status, error, finished, run_id),
-        )
+        with self._writing(f"setting run {run_id} {status}") as conn:
+            conn.execute(
+                "UPDATE runs SET status = ?, error = ?, finished_at = COALESCE(?, finished_at) "
+                "WHERE id = ?",
+                (status, error, finished, run_id),
+            )
 
     def finish(self, run_id: str, result: RunResult) -> None:
         """Store the results of a run and its final status, atomically.
 
         Raises :class:`StoreFull` (and stores nothing) when the result's blobs would take the
-        store past its quota.
+        store past its quota, :class:`StoreWriteError` (storing nothing) when the file cannot
+        be written.
         """
-        conn = self._conn()
-        conn.execute("BEGIN IMMEDIATE")
-        try:
+        with self._writing(f"storing the results of run {run_id}") as conn, transaction(conn):
             if result.blob_bytes:
                 self._check_quota(conn, result.blob_bytes, replacing=run_id)
             conn.execute(
@@ -543,10 +635,6 @@ class RunStore:
                         "ON CONFLICT (run_id) DO UPDATE SET data = excluded.data",
                         (run_id, blob),
                     )
-            conn.execute("COMMIT")
-        except BaseException:
-            conn.execute("ROLLBACK")
-            raise
 
     def ensure_room(self, needed: int = 1) -> None:
         """Raise :class:`StoreFull` unless ``needed`` more bytes of results fit in the quota."""
@@ -590,16 +678,18 @@ class RunStore:
 
     def delete(self, run_id: str) -> bool:
         """Delete a run and its results; False if there was none."""
-        cursor = self._conn().execute("DELETE FROM runs WHERE id = ?", (run_id,))
+        with self._writing(f"deleting run {run_id}") as conn:
+            cursor = conn.execute("DELETE FROM runs WHERE id = ?", (run_id,))
         return cursor.rowcount > 0
 
     def mark_interrupted(self, reason: str) -> int:
         """Mark every ``running`` run ``interrupted`` (at start-up); return how many."""
-        cursor = self._conn().execute(
-            "UPDATE runs SET status = 'interrupted', error = ?, finished_at = ? "
-            "WHERE status = 'running'",
-            (reason, time.time()),
-        )
+        with self._writing("marking the running runs interrupted") as conn:
+            cursor = conn.execute(
+                "UPDATE runs SET status = 'interrupted', error = ?, finished_at = ? "
+                "WHERE status = 'running'",
+                (reason, time.time()),
+            )
         return cursor.rowcount
 
     # ------------------------------------------------------------------ reading
@@ -742,14 +832,17 @@ class RunStore:
 
     def save_record(self, record: RunRecord, *, source: str = "live") -> str:
         """Store a record made outside the run manager (the live simulation) as a ``done``
-        run; return its id. Raises :class:`StoreFull` (storing nothing) past the quota."""
+        run; return its id. Raises :class:`StoreFull` past the quota and
+        :class:`StoreWriteError` when the file cannot be written, storing nothing (a row left
+        when even its deletion fails is marked interrupted at the next start)."""
         run_id = new_run_id()
         result = RunResult.from_record(record, status="done")
         self.create(NewRun(run_id, record.config, source=source, status="running"))
         try:
             self.finish(run_id, result)
-        except StoreFull:
-            self.delete(run_id)
+        except (StoreFull, StoreWriteError):
+            with suppress(StoreWriteError):
+                self.delete(run_id)
             raise
         return run_id
 

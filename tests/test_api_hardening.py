@@ -1,19 +1,37 @@
-"""The API under pressure: reads that grow with a run are bounded in size and in number."""
+"""The API under pressure: reads that grow with a run are bounded in size and in number, and a
+store that cannot be written (a full disk) stops nothing for good."""
 
 from __future__ import annotations
 
 import re
+import sqlite3
 import threading
 from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
 
+import server.runs
 from server.api import create_app
 from server.api.limits import HeavyReads, largest_fitting, metrics_json_bytes
-from server.store import RunStore, StoredTrajectory
+from server.store import (
+    NewRun,
+    RunResult,
+    RunStore,
+    StoredTrajectory,
+    StoreWriteError,
+    new_run_id,
+)
 from sim.metrics import METRIC_NAMES
-from tests.test_api_limits import make_settings, store_record, synthetic_record
+from tests.helpers import wait_for
+from tests.test_api_limits import (
+    SHORT,
+    default_config,
+    make_settings,
+    run_status,
+    store_record,
+    synthetic_record,
+)
 
 LIMIT = 20_000
 """Response limit of the small-run tests [bytes]."""
@@ -141,3 +159,109 @@ def test_small_reads_take_no_slot():
     with reads.hold(1001, "a large read"):
         assert reads.busy == 1
     assert reads.busy == 0
+
+
+# ------------------------------------------------------------------------- a full disk
+
+
+WRITES = ("INSERT", "UPDATE", "DELETE", "COMMIT")
+
+
+class DiskFull:
+    """While :attr:`on`, the writes of every store's connections that ``fails(sql)`` picks
+    raise SQLite's "disk I/O error" after rolling back the transaction in progress, as SQLite
+    does when a COMMIT cannot write its journal. Records the threads that saw a failure."""
+
+    def __init__(
+        self, monkeypatch: pytest.MonkeyPatch, fails: Any = None, *, on: bool = False
+    ) -> None:
+        self.on = on
+        self.fails = fails or (lambda sql: sql.lstrip().upper().startswith(WRITES))
+        self.threads: list[str] = []
+        original = RunStore._connect
+        monkeypatch.setattr(RunStore, "_connect", lambda store: _Faulty(original(store), self))
+
+    def hit(self, conn: sqlite3.Connection, sql: str) -> None:
+        if self.on and self.fails(sql):
+            if conn.in_transaction:
+                conn.execute("ROLLBACK")
+            self.threads.append(threading.current_thread().name)
+            raise sqlite3.OperationalError("disk I/O error")
+
+
+class _Faulty:
+    """A connection whose ``execute`` passes through :meth:`DiskFull.hit` first."""
+
+    def __init__(self, conn: sqlite3.Connection, fault: DiskFull) -> None:
+        self._conn, self._fault = conn, fault
+
+    def execute(self, sql: str, *args: Any) -> sqlite3.Cursor:
+        self._fault.hit(self._conn, sql)
+        return self._conn.execute(sql, *args)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._conn, name)
+
+
+def test_a_failed_commit_raises_the_write_error_not_the_rollback_s(tmp_path, monkeypatch):
+    fault = DiskFull(monkeypatch, lambda sql: sql.strip() == "COMMIT")
+    store = RunStore(tmp_path / "runs.sqlite3")
+    run_id = new_run_id()
+    store.create(NewRun(run_id, default_config(), status="running"))
+    fault.on = True
+    with pytest.raises(StoreWriteError) as failed:
+        store.finish(run_id, RunResult.from_record(synthetic_record(5, 3)))
+    message = str(failed.value)
+    assert str(tmp_path / "runs.sqlite3") in message
+    assert f"storing the results of run {run_id} failed with 'disk I/O error'" in message
+    assert "rollback" not in message
+    assert store.write_error == message and not store.check_writable()
+    assert store.get(run_id)["status"] == "running" and store.series(run_id) is None
+    fault.on = False
+    assert store.check_writable() and store.write_error is None
+
+
+@pytest.fixture
+def quick_retries(monkeypatch):
+    """Dispatchers try a failed store write again after 20 ms."""
+    monkeypatch.setattr(server.runs, "STORE_RETRY_SECONDS", 0.02)
+
+
+def test_runs_wait_out_a_full_disk_and_complete_after_it(tmp_path, monkeypatch, quick_retries):
+    fault = DiskFull(monkeypatch)
+    settings = make_settings(tmp_path, workers=1)
+    with TestClient(create_app(settings)) as client:
+        ids = [client.post("/api/runs", json=SHORT).json()["id"] for _ in range(3)]
+        fault.on = True
+        refused = client.post("/api/runs", json=SHORT)
+        assert refused.status_code == 507
+        detail = refused.json()["detail"]
+        assert f"the run store {settings.db_path} cannot be written: queueing run" in detail
+        assert "disk I/O error" in detail
+        health = client.get("/api/health").json()
+        assert health["status"] == "degraded" and "disk I/O error" in health["store_error"]
+        assert wait_for(lambda: any(t.startswith("run-dispatch") for t in fault.threads), 120)
+        assert wait_for(lambda: fault.threads.count("run-dispatch-0") >= 3, 30)  # retrying
+        assert client.get("/api/health").json()["dispatchers_alive"] == 1
+        fault.on = False
+        for run_id in ids:
+            assert run_status(client, run_id, ("done", "failed"))["status"] == "done"
+        assert wait_for(lambda: client.get("/api/health").json()["status"] == "ok")
+        health = client.get("/api/health").json()
+        assert health["store_error"] is None and health["dispatchers_alive"] == 1
+        assert client.post("/api/runs", json=SHORT).status_code == 202
+
+
+def test_a_result_that_cannot_be_written_fails_the_run_with_the_store_s_error(
+    tmp_path, monkeypatch, quick_retries
+):
+    results = ("INSERT INTO series", "INSERT INTO trajectories")
+    DiskFull(monkeypatch, lambda sql: sql.lstrip().startswith(results), on=True)
+    with TestClient(create_app(make_settings(tmp_path, workers=1))) as client:
+        run_id = client.post("/api/runs", json=SHORT).json()["id"]
+        run = run_status(client, run_id, ("done", "failed"))
+        assert run["status"] == "failed"
+        assert run["error"].startswith("the run's results could not be stored: the run store")
+        assert "disk I/O error" in run["error"]
+        assert client.get(f"/api/runs/{run_id}/metrics").status_code == 404
+        assert client.get("/api/health").json()["status"] == "ok"  # the last write succeeded

@@ -1,7 +1,9 @@
 """Error answers: every bad input is a 422 naming the field and the reason, never a 500.
 
 A store past its quota (:class:`~server.store.StoreFull`, from any route) is a 507 whose
-``detail`` gives the quota, the current size and the runs to delete. Every other error's body
+``detail`` gives the quota, the current size and the runs to delete; so is a store whose file
+cannot be written (:class:`~server.store.StoreWriteError`: a full disk...), naming the file and
+what failed. Every other error's body
 is ``{"detail": "..."}`` (:class:`~server.api.schemas.ErrorBody`); :func:`error_response`
 documents one in a route's ``responses``, and :func:`install_error_handlers` documents the 422
 body and the request body limit (413) on every operation of the OpenAPI schema.
@@ -27,7 +29,7 @@ from fastapi.routing import APIRoute
 
 from server.api.columnar import split_names, unknown_series
 from server.api.schemas import SERIES_PATTERN, ErrorBody, ValidationErrorBody
-from server.store import StoreFull
+from server.store import StoreFull, StoreWriteError
 from sim.config import ConfigError
 
 log = logging.getLogger(__name__)
@@ -55,7 +57,8 @@ def error_response(description: str, *, headers: dict[str, Any] | None = None) -
 
 STORE_FULL = error_response(
     "The run store is at its quota (SWARMLAB_MAX_STORE_BYTES): the detail gives the quota, "
-    "the current size and the largest runs to delete"
+    "the current size, the bytes needed and the largest runs to delete; or its file cannot be "
+    "written (a full disk): the detail names the file and what failed"
 )
 
 VALIDATION_DESCRIPTION = "Refused input: the detail lists each problem with its field and reason"
@@ -148,7 +151,7 @@ async def _validation_handler(request: Request, exc: Exception) -> JSONResponse:
 
 
 async def _store_full_handler(request: Request, exc: Exception) -> JSONResponse:
-    assert isinstance(exc, StoreFull)
+    assert isinstance(exc, StoreFull | StoreWriteError)
     return JSONResponse({"detail": str(exc)}, status_code=507)
 
 
@@ -158,11 +161,12 @@ async def _unexpected_handler(request: Request, exc: Exception) -> JSONResponse:
 
 
 def install_error_handlers(app: FastAPI) -> None:
-    """422 for every validation problem, 507 for a full store; a logged, generic 500 for
-    anything unexpected. The OpenAPI schema documents the 422 body and the 413 of the body
-    limit (:func:`document_errors`)."""
+    """422 for every validation problem, 507 for a full or unwritable store; a logged,
+    generic 500 for anything unexpected. The OpenAPI schema documents the 422 body and the 413
+    of the body limit (:func:`document_errors`)."""
     app.add_exception_handler(RequestValidationError, _validation_handler)
     app.add_exception_handler(StoreFull, _store_full_handler)
+    app.add_exception_handler(StoreWriteError, _store_full_handler)
     app.add_exception_handler(Exception, _unexpected_handler)
     extend_openapi(
         app,

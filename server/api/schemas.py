@@ -310,15 +310,20 @@ class Access(BaseModel):
 
 
 class Health(BaseModel):
-    """Liveness and load."""
+    """Liveness and load; ``degraded`` while the store cannot be written or a dispatcher
+    thread is gone."""
 
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"]
     version: str
     schema_version: int
     queued: int
     running: int
     workers: int
     workers_alive: int
+    dispatchers_alive: int
+    store_error: str | None = Field(
+        None, description="The store's last failed write (file, what, why) until one succeeds"
+    )
     live: bool
 
 

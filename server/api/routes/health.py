@@ -31,11 +31,17 @@ def access(request: Request) -> dict[str, Any]:
 
 @router.get("/health", response_model=Health)
 def health(request: Request, store: StoreDep, manager: ManagerDep) -> dict[str, Any]:
-    """``ok`` with the version, the schema version, the queue and the workers."""
+    """``ok`` with the version, the schema version, the queue, the workers and the
+    dispatchers; ``degraded`` with ``store_error`` while the store cannot be written (a full
+    disk), or while a dispatcher thread is gone."""
+    stats = manager.stats()
+    error = store.write_error
+    healthy = error is None and stats["dispatchers_alive"] == stats["workers"]
     return {
-        "status": "ok",
+        "status": "ok" if healthy else "degraded",
         "version": sim.__version__,
         "schema_version": store.schema_version,
         "live": request.app.state.live is not None,
-        **manager.stats(),
+        "store_error": error,
+        **stats,
     }

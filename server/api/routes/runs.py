@@ -507,6 +507,7 @@ def _chunks(file: BlobFile) -> Iterator[bytes]:
         },
         204: {"description": "The finished run is deleted"},
         **NO_RUN,
+        507: STORE_FULL,
     },
 )
 def delete_run(run_id: str, request: Request, store: StoreDep, manager: ManagerDep) -> Response:
