@@ -14,7 +14,10 @@ Limits: a run past ``settings.max_run_wall_seconds`` of wall time is stopped by 
 between two steps and ends ``failed`` with its samples so far; a worker still busy
 ``WALL_GRACE_SECONDS`` later (stuck in one step or in its set-up) is killed. A result that would
 take the store past its quota (:class:`~server.store.StoreFull`) is stored as a ``failed`` run
-without series or trajectory, with the reason.
+without series or trajectory, with the reason. Before that, a run is refused at submission
+(StoreFull, 507) unless an upper bound on its results (:func:`estimate_result_bytes`) fits the
+quota beside the stored results and the bounds of the runs already queued or running, which
+stay reserved until each run ends: runs are not computed for nothing.
 
 A store that cannot be written (a full disk: :class:`~server.store.StoreWriteError`) stops
 nothing for good: a dispatcher that cannot mark a run running puts it back at the head of the
@@ -52,7 +55,15 @@ from multiprocessing.synchronize import Event
 from typing import Any
 
 from server.settings import Settings
-from server.store import NewRun, RunResult, RunStore, StoreFull, StoreWriteError, new_run_id
+from server.store import (
+    NewRun,
+    RunResult,
+    RunStore,
+    StoreFull,
+    StoreWriteError,
+    new_run_id,
+    result_bytes_bound,
+)
 from sim.config import Config, ConfigError, validate_config
 from sim.parallel import auto_threads
 from sim.simulation import Simulation, SimulationDiverged
@@ -115,6 +126,21 @@ def check_limits(config: Config, settings: Settings) -> None:
         )
     if problems:
         raise ConfigError("\n".join(problems))
+
+
+def estimate_result_bytes(config: Config) -> int:
+    """Upper bound on what a run of ``config`` leaves in the store [bytes]: its series of
+    every sample, and a trajectory of every sample when ``sim.record_trajectory`` is on
+    (:func:`~server.store.result_bytes_bound`)."""
+    samples = config.sim.n_steps // config.sim.steps_per_sample + 1
+    frames = samples if config.sim.record_trajectory else 0
+    return result_bytes_bound(samples, config.swarm.nb_agents, frames)
+
+
+RESERVATION_SUBJECT = (
+    "this run (an upper bound on its results from its agents, samples and trajectory)"
+)
+"""Who needs the room, in the message of a submission refused for the quota."""
 
 
 # ---------------------------------------------------------------------------- worker side
@@ -241,6 +267,7 @@ class RunManager:
         self._cond = threading.Condition()
         self._queue: deque[str] = deque()
         self._reserved = 0  # queue slots taken by submissions writing their row
+        self._room: dict[str, int] = {}  # store bytes held for each queued or running run
         self._progress: dict[str, float] = {}
         self._durations: deque[float] = deque(maxlen=32)
         self._slots = [_Slot(i, self._ctx.Event()) for i in range(settings.workers)]
@@ -254,7 +281,9 @@ class RunManager:
         """Recover the store's state and start the dispatchers (workers spawn on demand)."""
         interrupted = self.store.mark_interrupted("the server stopped while the run was running")
         with self._cond:
-            self._queue.extend(self.store.ids_with_status("queued"))
+            for run_id in self.store.ids_with_status("queued"):
+                self._queue.append(run_id)
+                self._room[run_id] = self._stored_estimate(run_id)
         log.info(
             "run manager started",
             extra={
@@ -296,15 +325,21 @@ class RunManager:
     ) -> str:
         """Queue a run; return its id.
 
-        Raises :class:`QueueFull` when the queue is full, :class:`StoreFull` when the store's
-        results already fill its quota.
+        Raises :class:`QueueFull` when the queue is full, :class:`StoreFull` when an upper
+        bound on the run's results does not fit the store's quota beside the stored results
+        and those held for the runs queued or running, :class:`StoreWriteError` when the store
+        cannot be written.
         """
-        self.store.ensure_room()
+        run_id = new_run_id()
+        needed = estimate_result_bytes(config)
         with self._cond:
+            self.store.ensure_room(
+                needed, reserved=sum(self._room.values()), what=RESERVATION_SUBJECT
+            )
             if len(self._queue) + self._reserved >= self.settings.max_queued or self._closing:
                 raise QueueFull(self.retry_after())
             self._reserved += 1  # a queue slot, held while the row is written without the lock
-        run_id = new_run_id()
+            self._room[run_id] = needed
         row = NewRun(
             run_id, config.model_dump(mode="json"), preset=preset, overrides=dict(overrides or {})
         )
@@ -313,6 +348,7 @@ class RunManager:
         except BaseException:
             with self._cond:
                 self._reserved -= 1
+                self._room.pop(run_id, None)
             raise
         with self._cond:
             self._reserved -= 1
@@ -321,6 +357,15 @@ class RunManager:
         log.info("run queued", extra={"run_id": run_id, "queued": len(self._queue)})
         return run_id
 
+    def _stored_estimate(self, run_id: str) -> int:
+        """The bound of :func:`estimate_result_bytes` for a stored run (0 when its config no
+        longer validates: it will fail without results)."""
+        run = self.store.get(run_id)
+        try:
+            return estimate_result_bytes(validate_config(run["config"])) if run else 0
+        except ConfigError:
+            return 0
+
     def cancel(self, run_id: str) -> str | None:
         """Cancel a queued or running run: ``"cancelled"`` (it was queued), ``"cancelling"``
         (the worker is told to stop) or None (the run is not active here)."""
@@ -328,6 +373,7 @@ class RunManager:
             if run_id in self._queue:  # stored first: a failed write leaves it queued
                 self.store.set_status(run_id, "cancelled", "cancelled before it started")
                 self._queue.remove(run_id)
+                self._room.pop(run_id, None)
                 return "cancelled"
             for slot in self._slots:
                 if slot.run_id == run_id:
@@ -384,6 +430,8 @@ class RunManager:
             finally:
                 with self._cond:
                     slot.run_id = None
+                    if run_id not in self._queue:  # ended, not put back
+                        self._room.pop(run_id, None)
                 self._progress.pop(run_id, None)
 
     def _next_run(self, slot: _Slot) -> str | None:

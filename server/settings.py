@@ -91,7 +91,8 @@ class Settings(BaseSettings):
     max_store_bytes: int = Field(
         2_000_000_000,
         ge=1_000_000,
-        description="Quota of the run store's results (507 on a save past it) [bytes]",
+        description="Quota of the run store's results (507 for a run or a save that cannot "
+        "fit) [bytes]",
     )
     cors_origins: list[str] = Field(
         [], description="Origins allowed by CORS (empty: CORS off), e.g. ['http://x:3000']"

@@ -24,7 +24,9 @@ Large trajectories are read without loading them whole: a blob is opened as a fi
 stream, keeping only the frames asked for.
 
 Quota: with ``max_bytes``, a result that would take the series and trajectory blobs past it is
-refused with :class:`StoreFull`; the check reads ``results_size``, not the blobs.
+refused with :class:`StoreFull`; the check reads ``results_size``, not the blobs. Before a run
+is computed, :meth:`RunStore.ensure_room` checks its :func:`result_bytes_bound` against the
+room left by the stored results and by those reserved for the runs already queued or running.
 
 Write failures: a write that SQLite cannot make (a full disk, a file past its size limit, a
 read-only file) raises :class:`StoreWriteError`, naming the file and what failed; the store
@@ -55,6 +57,7 @@ import numpy as np
 import numpy.typing as npt
 
 import sim
+from sim.metrics import METRIC_NAMES
 from sim.record import RunRecord
 
 log = logging.getLogger(__name__)
@@ -150,6 +153,14 @@ READ_BUFFER_BYTES = 1 << 20
 LARGEST_LISTED = 3
 """Runs named, largest first, in the message of :class:`StoreFull`."""
 
+NPZ_MEMBER_BYTES = 256
+"""Bound on what one array adds to a compressed npz beside its data: its zip entries (local
+and central, zip64 fields, names up to 40 characters) and its .npy header [bytes]."""
+
+DEFLATE_EXPANSION = 1.001
+"""Bound on deflate's output over its input for data that does not compress (stored blocks
+of 64 KiB cost 5 bytes each)."""
+
 
 class StoreError(RuntimeError):
     """The database cannot be used (for instance, its schema is newer than this code)."""
@@ -215,12 +226,31 @@ class StoreFull(RuntimeError):
     delete.
     """
 
-    def __init__(self, used: int, needed: int, quota: int, largest: list[str]) -> None:
-        self.used, self.needed, self.quota = used, needed, quota
+    def __init__(
+        self,
+        used: int,
+        needed: int,
+        quota: int,
+        largest: list[str],
+        *,
+        reserved: int = 0,
+        what: str = "this",
+    ) -> None:
+        self.used, self.needed, self.quota, self.reserved = used, needed, quota, reserved
+        self.to_free = used + reserved + needed - quota
+        """Bytes of results to delete before this fits [bytes]."""
+        held = f", {reserved:,} more are held for the runs queued or running," if reserved else ""
+        if needed > quota:
+            fix = (
+                "more than the whole quota: shorten it, raise sim.sample_period or set "
+                "sim.record_trajectory false"
+            )
+        else:
+            fix = f"free {self.to_free:,} bytes or more"
         super().__init__(
             f"the run store is full: its results take {used:,} bytes of its {quota:,} byte "
-            f"quota (SWARMLAB_MAX_STORE_BYTES) and this needs {needed:,} more; delete runs with "
-            f"DELETE /api/runs/{{id}}; largest: {', '.join(largest) or 'none'}"
+            f"quota (SWARMLAB_MAX_STORE_BYTES){held} and {what} needs {needed:,} more, {fix}; "
+            f"delete runs with DELETE /api/runs/{{id}}; largest: {', '.join(largest) or 'none'}"
         )
 
 
@@ -636,20 +666,29 @@ class RunStore:
                         (run_id, blob),
                     )
 
-    def ensure_room(self, needed: int = 1) -> None:
-        """Raise :class:`StoreFull` unless ``needed`` more bytes of results fit in the quota."""
-        self._check_quota(self._conn(), needed)
+    def ensure_room(self, needed: int = 1, *, reserved: int = 0, what: str = "this") -> None:
+        """Raise :class:`StoreFull` unless ``needed`` more bytes of results fit in the quota
+        beside those stored and ``reserved`` more [bytes]; ``what`` needs them (the message's
+        subject)."""
+        self._check_quota(self._conn(), needed, reserved=reserved, what=what)
 
     def _check_quota(
-        self, conn: sqlite3.Connection, needed: int, *, replacing: str | None = None
+        self,
+        conn: sqlite3.Connection,
+        needed: int,
+        *,
+        replacing: str | None = None,
+        reserved: int = 0,
+        what: str = "this",
     ) -> None:
         """Raise :class:`StoreFull` if ``needed`` bytes more (the blobs of run ``replacing``
-        not counted) pass the quota."""
+        not counted, ``reserved`` bytes counted) pass the quota."""
         if self.max_bytes is None:
             return
         used = self.results_bytes(conn, excluding=replacing)
-        if used + needed > self.max_bytes:
-            raise StoreFull(used, needed, self.max_bytes, self.largest_runs(conn))
+        if used + reserved + needed > self.max_bytes:
+            largest = self.largest_runs(conn)
+            raise StoreFull(used, needed, self.max_bytes, largest, reserved=reserved, what=what)
 
     def results_bytes(
         self, conn: sqlite3.Connection | None = None, *, excluding: str | None = None
@@ -868,6 +907,22 @@ def _statements(script: str) -> Iterator[str]:
             pending = ""
     if pending.strip():
         raise ValueError(f"incomplete SQL statement: {pending.strip()!r}")
+
+
+def npz_bytes_bound(*member_bytes: int) -> int:
+    """Upper bound on a compressed npz of arrays of ``member_bytes`` raw bytes each [bytes],
+    whatever their values (data that does not compress, plus each member's headers)."""
+    return sum(NPZ_MEMBER_BYTES + math.ceil(size * DEFLATE_EXPANSION) for size in member_bytes)
+
+
+def result_bytes_bound(samples: int, agents: int, frames: int) -> int:
+    """Upper bound on the blobs a run leaves in the store [bytes], from its shape: ``samples``
+    of ``time`` and of every metric series, and a trajectory of ``frames`` (0 when not kept)
+    of ``agents`` positions and velocities, with their colours (float64 and int64 values)."""
+    series = npz_bytes_bound(*[8 * samples] * (1 + len(METRIC_NAMES)))
+    frame = 8 * 3 * agents
+    trajectory = npz_bytes_bound(8 * samples, frame * frames, frame * frames, 8 * agents)
+    return series + trajectory
 
 
 def new_run_id() -> str:

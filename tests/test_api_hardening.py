@@ -1,5 +1,6 @@
-"""The API under pressure: reads that grow with a run are bounded in size and in number, and a
-store that cannot be written (a full disk) stops nothing for good."""
+"""The API under pressure: reads that grow with a run are bounded in size and in number; a
+store that cannot be written (a full disk) stops nothing for good; a run whose results cannot
+fit the store's quota is refused before it is computed."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from fastapi.testclient import TestClient
 import server.runs
 from server.api import create_app
 from server.api.limits import HeavyReads, largest_fitting, metrics_json_bytes
+from server.runs import estimate_result_bytes, execute_run
 from server.store import (
     NewRun,
     RunResult,
@@ -22,14 +24,17 @@ from server.store import (
     StoreWriteError,
     new_run_id,
 )
+from sim.config import load_config
 from sim.metrics import METRIC_NAMES
 from tests.helpers import wait_for
 from tests.test_api_limits import (
     SHORT,
     default_config,
     make_settings,
+    raw_result,
     run_status,
     store_record,
+    store_result,
     synthetic_record,
 )
 
@@ -265,3 +270,72 @@ def test_a_result_that_cannot_be_written_fails_the_run_with_the_store_s_error(
         assert "disk I/O error" in run["error"]
         assert client.get(f"/api/runs/{run_id}/metrics").status_code == 404
         assert client.get("/api/health").json()["status"] == "ok"  # the last write succeeded
+
+
+# ------------------------------------------------------------------------- the quota
+
+
+CALIBRATION_RUNS = [
+    ("paper_vasarhelyi", {"swarm.nb_agents": 1, "sim.end_time": 1}),
+    ("paper_vasarhelyi", {"swarm.nb_agents": 5, "sim.end_time": 1}),
+    ("paper_vasarhelyi", {"swarm.nb_agents": 20, "sim.end_time": 10}),
+    (
+        "paper_vasarhelyi",
+        {"swarm.nb_agents": 20, "sim.end_time": 10, "sim.record_trajectory": False},
+    ),
+    ("paper_olfati_saber", {"swarm.nb_agents": 50, "sim.end_time": 5}),
+    (
+        "paper_olfati_saber",
+        {"swarm.nb_agents": 5, "sim.end_time": 30, "sim.record_trajectory": False},
+    ),
+]
+
+
+@pytest.mark.parametrize(("preset", "overrides"), CALIBRATION_RUNS)
+def test_the_estimate_of_a_run_s_results_bounds_them_within_twice(preset, overrides):
+    config = load_config(preset, overrides)
+    result = execute_run(None, "calibration", config.model_dump(mode="json"), threading.Event())
+    assert result.status == "done", result.error
+    estimate = estimate_result_bytes(config)
+    assert result.blob_bytes <= estimate <= 2 * result.blob_bytes
+
+
+def test_a_run_that_cannot_fit_the_quota_is_refused_before_it_is_computed(tmp_path):
+    settings = make_settings(tmp_path, workers=1, max_store_bytes=1_000_000)
+    small = load_config("paper_vasarhelyi", SHORT["overrides"])
+    too_big = {
+        "preset": "paper_vasarhelyi",
+        "overrides": {"sim.end_time": 10, "swarm.nb_agents": 20},
+    }
+    room = 1_000_000 - estimate_result_bytes(small) - 10_000
+    stored = store_result(RunStore(settings.db_path), default_config(), raw_result(room))
+    with TestClient(create_app(settings)) as client:
+        refused = client.post("/api/runs", json=too_big)
+        assert refused.status_code == 507
+        detail = refused.json()["detail"]
+        assert f"its results take {room:,} bytes of its 1,000,000 byte quota" in detail
+        needed = estimate_result_bytes(load_config(too_big["preset"], too_big["overrides"]))
+        assert f"needs {needed:,} more, free {room + needed - 1_000_000:,} bytes or more" in detail
+        assert f"DELETE /api/runs/{{id}}; largest: {stored}" in detail
+        assert client.get("/api/runs").json()["total"] == 1  # nothing queued
+        assert client.get("/api/health").json()["workers_alive"] == 0  # nothing computed
+        first = client.post("/api/runs", json=SHORT)
+        assert first.status_code == 202
+        held = client.post("/api/runs", json=SHORT)  # the first one's room is held
+        assert held.status_code == 507
+        assert "more are held for the runs queued or running" in held.json()["detail"]
+        run = run_status(client, first.json()["id"], ("done", "failed"))
+        assert run["status"] == "done"
+        assert RunStore(settings.db_path).results_bytes() <= 1_000_000
+
+
+def test_a_run_larger_than_the_whole_quota_is_told_so(tmp_path):
+    settings = make_settings(tmp_path, max_store_bytes=1_000_000)
+    huge = {
+        "preset": "paper_vasarhelyi",
+        "overrides": {"sim.end_time": 600, "swarm.nb_agents": 100},
+    }
+    with TestClient(create_app(settings)) as client:
+        refused = client.post("/api/runs", json=huge)
+    assert refused.status_code == 507
+    assert "more than the whole quota: shorten it, raise sim.sample_period" in refused.text

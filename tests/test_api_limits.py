@@ -25,6 +25,7 @@ import numpy.typing as npt
 import pytest
 from fastapi.testclient import TestClient
 
+import server.runs
 import sim
 from server.api import create_app
 from server.api.columnar import frames_within, trajectory_json_bytes
@@ -467,8 +468,9 @@ def test_post_is_507_while_the_store_is_full(tmp_path):
         assert client.post("/api/runs", json=SHORT).status_code == 202
 
 
-def test_a_run_finishing_past_the_quota_fails_without_data(tmp_path):
+def test_a_run_finishing_past_the_quota_fails_without_data(tmp_path, monkeypatch):
     settings, _ = full_store_settings(tmp_path, 999_000)
+    monkeypatch.setattr(server.runs, "estimate_result_bytes", lambda config: 1)  # too low
     with TestClient(create_app(settings)) as client:
         run_id = client.post("/api/runs", json=SHORT).json()["id"]
         run = run_status(client, run_id, ("done", "failed"))
