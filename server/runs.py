@@ -14,7 +14,22 @@ Limits: a run past ``settings.max_run_wall_seconds`` of wall time is stopped by 
 between two steps and ends ``failed`` with its samples so far; a worker still busy
 ``WALL_GRACE_SECONDS`` later (stuck in one step or in its set-up) is killed. A result that would
 take the store past its quota (:class:`~server.store.StoreFull`) is stored as a ``failed`` run
-without series or trajectory, with the reason.
+without series or trajectory, with the reason. Before that, a run is refused at submission
+(StoreFull, 507) unless an upper bound on its results (:func:`estimate_result_bytes`) fits the
+quota beside the stored results and the bounds of the runs already queued or running, which
+stay reserved until each run ends: runs are not computed for nothing.
+
+A store that cannot be written (a full disk: :class:`~server.store.StoreWriteError`) stops
+nothing for good: a dispatcher that cannot mark a run running puts it back at the head of the
+queue and tries again every ``store_retry`` seconds; one that cannot store a result tries
+again after ``store_retry`` seconds, and from then on, when the result still cannot be
+written, stores the run ``failed`` with the store's error and no series or trajectory (a
+small write may fit where the result does not); while the store takes no write at all, it
+keeps trying, so queued runs start and the running one ends once the store can be written
+again. While the queue is empty, dispatcher 0 checks every ``store_retry`` seconds whether a
+store that failed a write takes one again (:meth:`~server.store.RunStore.check_writable`).
+A dispatcher logs any other error, fails its run if it can, and goes on: it never ends
+before :meth:`RunManager.close`.
 
 Shutdown: running runs are asked to stop, get ``settings.shutdown_grace`` seconds, and end
 ``interrupted`` (with their samples so far); queued runs stay queued in the store and start
@@ -40,7 +55,15 @@ from multiprocessing.synchronize import Event
 from typing import Any
 
 from server.settings import Settings
-from server.store import NewRun, RunResult, RunStore, StoreFull, new_run_id
+from server.store import (
+    NewRun,
+    RunResult,
+    RunStore,
+    StoreFull,
+    StoreWriteError,
+    new_run_id,
+    result_bytes_bound,
+)
 from sim.config import Config, ConfigError, validate_config
 from sim.parallel import auto_threads
 from sim.simulation import Simulation, SimulationDiverged
@@ -55,6 +78,9 @@ POLL_SECONDS = 0.2
 
 WALL_GRACE_SECONDS = 30.0
 """Time a worker gets to stop a run past its wall-time limit before it is killed [s]."""
+
+STORE_RETRY_SECONDS = 5.0
+"""Wait before a dispatcher tries again a write that the store could not make [s]."""
 
 
 class QueueFull(RuntimeError):
@@ -100,6 +126,21 @@ def check_limits(config: Config, settings: Settings) -> None:
         )
     if problems:
         raise ConfigError("\n".join(problems))
+
+
+def estimate_result_bytes(config: Config) -> int:
+    """Upper bound on what a run of ``config`` leaves in the store [bytes]: its series of
+    every sample, and a trajectory of every sample when ``sim.record_trajectory`` is on
+    (:func:`~server.store.result_bytes_bound`)."""
+    samples = config.sim.n_steps // config.sim.steps_per_sample + 1
+    frames = samples if config.sim.record_trajectory else 0
+    return result_bytes_bound(samples, config.swarm.nb_agents, frames)
+
+
+RESERVATION_SUBJECT = (
+    "this run (an upper bound on its results from its agents, samples and trajectory)"
+)
+"""Who needs the room, in the message of a submission refused for the quota."""
 
 
 # ---------------------------------------------------------------------------- worker side
@@ -206,18 +247,27 @@ class RunManager:
         settings: ``workers``, ``max_queued``, ``max_run_wall_seconds`` and ``shutdown_grace``
             are read.
         wall_grace: seconds a worker gets, past a run's wall-time limit, before it is killed.
+        store_retry: seconds between two tries of a write the store could not make
+            (default: STORE_RETRY_SECONDS).
     """
 
     def __init__(
-        self, store: RunStore, settings: Settings, *, wall_grace: float = WALL_GRACE_SECONDS
+        self,
+        store: RunStore,
+        settings: Settings,
+        *,
+        wall_grace: float = WALL_GRACE_SECONDS,
+        store_retry: float | None = None,
     ) -> None:
         self.store = store
         self.settings = settings
         self.wall_grace = wall_grace
+        self.store_retry = STORE_RETRY_SECONDS if store_retry is None else store_retry
         self._ctx = mp.get_context("spawn")
         self._cond = threading.Condition()
         self._queue: deque[str] = deque()
         self._reserved = 0  # queue slots taken by submissions writing their row
+        self._room: dict[str, int] = {}  # store bytes held for each queued or running run
         self._progress: dict[str, float] = {}
         self._durations: deque[float] = deque(maxlen=32)
         self._slots = [_Slot(i, self._ctx.Event()) for i in range(settings.workers)]
@@ -231,7 +281,9 @@ class RunManager:
         """Recover the store's state and start the dispatchers (workers spawn on demand)."""
         interrupted = self.store.mark_interrupted("the server stopped while the run was running")
         with self._cond:
-            self._queue.extend(self.store.ids_with_status("queued"))
+            for run_id in self.store.ids_with_status("queued"):
+                self._queue.append(run_id)
+                self._room[run_id] = self._stored_estimate(run_id)
         log.info(
             "run manager started",
             extra={
@@ -273,15 +325,21 @@ class RunManager:
     ) -> str:
         """Queue a run; return its id.
 
-        Raises :class:`QueueFull` when the queue is full, :class:`StoreFull` when the store's
-        results already fill its quota.
+        Raises :class:`QueueFull` when the queue is full, :class:`StoreFull` when an upper
+        bound on the run's results does not fit the store's quota beside the stored results
+        and those held for the runs queued or running, :class:`StoreWriteError` when the store
+        cannot be written.
         """
-        self.store.ensure_room()
+        run_id = new_run_id()
+        needed = estimate_result_bytes(config)
         with self._cond:
+            self.store.ensure_room(
+                needed, reserved=sum(self._room.values()), what=RESERVATION_SUBJECT
+            )
             if len(self._queue) + self._reserved >= self.settings.max_queued or self._closing:
                 raise QueueFull(self.retry_after())
             self._reserved += 1  # a queue slot, held while the row is written without the lock
-        run_id = new_run_id()
+            self._room[run_id] = needed
         row = NewRun(
             run_id, config.model_dump(mode="json"), preset=preset, overrides=dict(overrides or {})
         )
@@ -290,6 +348,7 @@ class RunManager:
         except BaseException:
             with self._cond:
                 self._reserved -= 1
+                self._room.pop(run_id, None)
             raise
         with self._cond:
             self._reserved -= 1
@@ -298,13 +357,23 @@ class RunManager:
         log.info("run queued", extra={"run_id": run_id, "queued": len(self._queue)})
         return run_id
 
+    def _stored_estimate(self, run_id: str) -> int:
+        """The bound of :func:`estimate_result_bytes` for a stored run (0 when its config no
+        longer validates: it will fail without results)."""
+        run = self.store.get(run_id)
+        try:
+            return estimate_result_bytes(validate_config(run["config"])) if run else 0
+        except ConfigError:
+            return 0
+
     def cancel(self, run_id: str) -> str | None:
         """Cancel a queued or running run: ``"cancelled"`` (it was queued), ``"cancelling"``
         (the worker is told to stop) or None (the run is not active here)."""
         with self._cond:
-            if run_id in self._queue:
-                self._queue.remove(run_id)
+            if run_id in self._queue:  # stored first: a failed write leaves it queued
                 self.store.set_status(run_id, "cancelled", "cancelled before it started")
+                self._queue.remove(run_id)
+                self._room.pop(run_id, None)
                 return "cancelled"
             for slot in self._slots:
                 if slot.run_id == run_id:
@@ -327,7 +396,7 @@ class RunManager:
         return int(min(3600, max(1, math.ceil(mean / len(self._slots)))))
 
     def stats(self) -> dict[str, int]:
-        """Queued runs, running runs, live worker processes."""
+        """Queued runs, running runs, live worker processes, live dispatcher threads."""
         with self._cond:
             return {
                 "queued": len(self._queue),
@@ -336,6 +405,7 @@ class RunManager:
                     s.process is not None and s.process.is_alive() for s in self._slots
                 ),
                 "workers": len(self._slots),
+                "dispatchers_alive": sum(thread.is_alive() for thread in self._threads),
             }
 
     def worker_pid(self, run_id: str) -> int | None:
@@ -349,25 +419,53 @@ class RunManager:
     # ------------------------------------------------------------------ dispatching
 
     def _dispatch(self, slot: _Slot) -> None:
-        while True:
-            with self._cond:
-                while not self._queue and not self._closing:
-                    self._cond.wait()
-                if self._closing:
-                    return
-                run_id = self._queue.popleft()
-                slot.run_id, slot.interrupt = run_id, False
-                slot.cancel.clear()
+        """Body of a dispatcher thread: run the queue's runs on ``slot`` until close."""
+        while (run_id := self._next_run(slot)) is not None:
             try:
                 self._execute(slot, run_id)
-            except Exception as err:  # the store or a pipe failed: record it, keep serving
+            except Exception as err:  # a pipe or the store failed: record it, keep serving
                 log.exception("dispatcher error", extra={"run_id": run_id})
-                self.store.set_status(run_id, "failed", f"server error: {err}")
+                self._fail_if_possible(run_id, f"server error: {err}")
                 self._stop_worker(slot)
             finally:
                 with self._cond:
                     slot.run_id = None
+                    if run_id not in self._queue:  # ended, not put back
+                        self._room.pop(run_id, None)
                 self._progress.pop(run_id, None)
+
+    def _next_run(self, slot: _Slot) -> str | None:
+        """Wait for a queued run and give it to ``slot`` (None once closing). While waiting,
+        dispatcher 0 wakes every ``store_retry`` seconds to check whether a store that failed
+        a write takes writes again."""
+        watcher = slot.index == 0
+        while True:
+            with self._cond:
+                if not self._queue and not self._closing:
+                    self._cond.wait(self.store_retry if watcher else None)
+                probe = watcher and self.store.write_error is not None
+                if self._closing:
+                    return None
+                if self._queue:
+                    run_id = self._queue.popleft()
+                    slot.run_id, slot.interrupt = run_id, False
+                    slot.cancel.clear()
+                    return run_id
+            if probe:
+                self.store.check_writable()
+
+    def _fail_if_possible(self, run_id: str, reason: str) -> None:
+        """Mark a run failed; a store that cannot take it is logged (the run is then marked
+        interrupted at the next start)."""
+        try:
+            self.store.set_status(run_id, "failed", reason)
+        except Exception:
+            log.exception("could not mark the run failed", extra={"run_id": run_id})
+
+    def _wait_for_store(self) -> bool:
+        """Wait ``store_retry`` seconds before writing again; False when closing."""
+        with self._cond:
+            return not self._cond.wait_for(lambda: self._closing, self.store_retry)
 
     def _execute(self, slot: _Slot, run_id: str) -> None:
         run = self.store.get(run_id)
@@ -375,7 +473,14 @@ class RunManager:
             return  # deleted or cancelled while queued
         self._ensure_worker(slot)
         assert slot.conn is not None
-        self.store.mark_running(run_id)
+        try:
+            self.store.mark_running(run_id)
+        except StoreWriteError:
+            log.warning("run not started: the store cannot be written", extra={"run_id": run_id})
+            with self._cond:
+                self._queue.appendleft(run_id)  # still queued in the store too
+            self._wait_for_store()
+            return
         self._progress[run_id] = 0.0
         log.info("run started", extra={"run_id": run_id, "worker": slot.index})
         started = time.monotonic()
@@ -383,7 +488,7 @@ class RunManager:
         result = self._await_result(slot, run_id, started)
         if slot.interrupt:
             result.status, result.error = "interrupted", "the server shut down during the run"
-        result = self._finish(run_id, result)
+        result = self._store_result(run_id, result)
         self._durations.append(time.monotonic() - started)
         log.info(
             "run ended",
@@ -394,6 +499,34 @@ class RunManager:
                 "wall_seconds": round(result.wall_seconds, 3),
             },
         )
+
+    def _store_result(self, run_id: str, result: RunResult) -> RunResult:
+        """Store a result and return what was stored, trying again while the store cannot be
+        written: the result itself twice, ``store_retry`` seconds apart, then on every try
+        the run ``failed`` with the store's error and no data when the result still does not
+        fit. Gives up at close (the run is marked interrupted at the next start)."""
+        tries = 0
+        while True:
+            try:
+                return self._finish(run_id, result)
+            except StoreWriteError as err:
+                tries += 1
+                log.warning("result not stored", extra={"run_id": run_id, "tries": tries})
+                failed = replace(
+                    result,
+                    status="failed",
+                    error=f"the run's results could not be stored: {err}",
+                    series_blob=None,
+                    trajectory_blob=None,
+                )
+                if tries > 1:
+                    try:
+                        self.store.finish(run_id, failed)
+                        return failed
+                    except StoreWriteError:
+                        pass
+                if not self._wait_for_store():
+                    return failed
 
     def _finish(self, run_id: str, result: RunResult) -> RunResult:
         """Store a result and return it; one past the store's quota is stored as a ``failed``
