@@ -63,7 +63,7 @@ def small_run(tmp_path):
 
 def test_an_analysis_past_the_response_limit_is_413_naming_the_max_points_that_fits(small_run):
     client, run_id = small_run
-    refused = client.get(f"/api/runs/{run_id}/analysis")
+    refused = client.get(f"/api/runs/{run_id}/analysis", params={"max_points": 2000})
     assert refused.status_code == 413
     detail = refused.json()["detail"]
     assert "SWARMLAB_MAX_RESPONSE_BYTES" in detail and "export?format=npz" in detail
@@ -73,6 +73,8 @@ def test_an_analysis_past_the_response_limit_is_413_naming_the_max_points_that_f
     assert len(served.json()["time"]) <= fit
     too_many = client.get(f"/api/runs/{run_id}/analysis", params={"max_points": fit + 1})
     assert too_many.status_code == 413
+    unasked = client.get(f"/api/runs/{run_id}/analysis")  # the default shrinks to what fits
+    assert unasked.status_code == 200 and unasked.json() == served.json()
 
 
 def test_metrics_past_the_response_limit_are_413_naming_the_max_points_that_fits(small_run):

@@ -70,6 +70,8 @@ router = APIRouter(prefix="/api/runs", tags=["runs"], route_class=StrictJSONRout
 
 MAX_ANALYSIS_POINTS = 100_000
 """Largest ``max_points`` of ``/analysis``."""
+DEFAULT_ANALYSIS_POINTS = 2000
+"""``max_points`` of ``/analysis`` when none is asked for (fewer if they do not fit)."""
 
 TimeBound = Annotated[float | None, Query(allow_inf_nan=False, description="[s]")]
 
@@ -351,11 +353,12 @@ def get_analysis(
     store: StoreDep,
     settings: SettingsDep,
     heavy_reads: HeavyReadsDep,
-    max_points: Annotated[int, Query(ge=2, le=MAX_ANALYSIS_POINTS)] = 2000,
+    max_points: Annotated[int | None, Query(ge=2, le=MAX_ANALYSIS_POINTS)] = None,
 ) -> Response:
     """The data of SwarmLab's offline analysis plots (``swarmlab plot``): series, reference
     lines (d_ref, 2 r_coll, r, v_ref, max_v, max_a), top-view trajectories [east, north] and
-    cylinders; NaN is null.
+    cylinders; NaN is null. Without ``max_points``: 2000 points, or as many as fit the
+    response limit.
 
     413 when the answer would pass the response limit (the detail names the largest
     ``max_points`` that fits); 429 when it is large and the heavy reads are all taken.
@@ -376,13 +379,17 @@ def get_analysis(
             kept, kept_frames = -(-samples // step), -(-frames // step)
             return analysis_json_bytes(kept, kept_frames, agents, len(METRIC_NAMES), cylinders)
 
-        size, limit = size_of(max_points), settings.max_response_bytes
+        limit = settings.max_response_bytes
+        fit = largest_fitting(size_of, limit, 2, MAX_ANALYSIS_POINTS)
+        if max_points is None:
+            max_points = min(DEFAULT_ANALYSIS_POINTS, fit or 2)
+        size = size_of(max_points)
         refuse_past_limit(
             f"the analysis of {samples} samples x {agents} agents",
             size,
             limit,
             "max_points",
-            largest_fitting(size_of, limit, 2, MAX_ANALYSIS_POINTS),
+            fit,
             f"download the trajectory with GET /api/runs/{run_id}/export?format=npz",
         )
         with heavy_reads.hold(size, f"the analysis of run {run_id}"):
