@@ -4,6 +4,7 @@ fit the store's quota is refused before it is computed."""
 
 from __future__ import annotations
 
+import math
 import re
 import sqlite3
 import threading
@@ -15,7 +16,9 @@ from fastapi.testclient import TestClient
 import server.runs
 from server.api import create_app
 from server.api.limits import HeavyReads, largest_fitting, metrics_json_bytes
+from server.live import LiveSession
 from server.runs import estimate_result_bytes, execute_run
+from server.settings import Settings
 from server.store import (
     NewRun,
     RunResult,
@@ -341,3 +344,18 @@ def test_a_run_larger_than_the_whole_quota_is_told_so(tmp_path):
         refused = client.post("/api/runs", json=huge)
     assert refused.status_code == 507
     assert "more than the whole quota: shorten it, raise sim.sample_period" in refused.text
+
+
+def test_the_live_metrics_past_the_response_limit_are_413_naming_the_max_points_that_fits(
+    tmp_path,
+):
+    config = load_config("swarmlab_default", {"sim.end_time": 5, "swarm.nb_agents": 3})
+    live = LiveSession(config, speed=math.inf, playing=False)
+    live.step(500)  # no thread: the steps are taken at once, 51 samples
+    settings = Settings(db_path=tmp_path / "runs.sqlite3", max_response_bytes=10_000)
+    with TestClient(create_app(settings, live=live)) as client:
+        refused = client.get("/api/live/metrics")
+        assert refused.status_code == 413
+        fit = fitting_value(refused.json()["detail"], "max_points")
+        served = client.get("/api/live/metrics", params={"max_points": fit})
+        assert served.status_code == 200 and len(served.content) <= 10_000

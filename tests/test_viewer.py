@@ -1,6 +1,8 @@
 """The viewer against a real viser server on a free port (no browser)."""
 
 import math
+import sqlite3
+from pathlib import Path
 
 import numpy as np
 
@@ -100,3 +102,20 @@ def test_replay_of_a_record_without_trajectory_is_refused(viewer, tmp_path):
 def test_speed_dropdown_reaches_the_session(viewer):
     viewer.gui.speed.value = "as fast as possible"
     assert wait_for(lambda: viewer.session.status()["speed"] == math.inf)
+
+
+def test_save_on_a_store_that_cannot_be_written_says_so(viewer):
+    """A full disk or an unwritable store is told to the presenter, not raised into viser."""
+    from server.store import StoreWriteError
+
+    full = StoreWriteError(Path("/x.sqlite3"), "saving", sqlite3.OperationalError("disk I/O"))
+
+    class Unwritable:
+        def save_record(self, record):
+            raise full
+
+    shown = []
+    viewer.store = Unwritable()
+    viewer.notify = lambda client, message, **kw: shown.append((kw.get("title"), message))
+    assert viewer.save_live_run() is None
+    assert shown == [("The run could not be saved", str(full))]

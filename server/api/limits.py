@@ -98,6 +98,17 @@ def refuse_past_limit(
     )
 
 
+def refuse_metrics_past_limit(points: int, series: int, limit: int, other_way: str) -> int:
+    """413 when ``points`` samples of ``series`` series pass ``limit`` (naming the largest
+    ``max_points`` that fits and ``other_way``); else the answer's bound [bytes]."""
+    size = metrics_json_bytes(points, series)
+    fit = largest_fitting(lambda n: metrics_json_bytes(n, series), limit, 2, max(points, 2))
+    refuse_past_limit(
+        f"the {points} samples of {series} series", size, limit, "max_points", fit, other_way
+    )
+    return size
+
+
 class HeavyReads:
     """At most ``slots`` heavy reads at once; one more is a 429 with ``Retry-After``.
 

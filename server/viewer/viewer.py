@@ -39,7 +39,7 @@ import viser
 from server.access import AccessPolicy, Role, is_loopback
 from server.links import display_host, join_link
 from server.live import LiveSession
-from server.store import StoreFull
+from server.store import StoreError, StoreFull
 from server.viewer.audience import WATCHING_LABEL, AudiencePanels
 from server.viewer.classroom import ClassroomPanel
 from server.viewer.gate import ViewerGate, admit_gate_only, refuse_share_url
@@ -348,6 +348,9 @@ class Viewer:
             run_id = self.store.save_record(self.session.record())
         except StoreFull as err:
             self.notify(client, str(err), title="The run store is full")
+            return None
+        except StoreError as err:  # a full disk, a store that cannot be written
+            self.notify(client, str(err), title="The run could not be saved")
             return None
         self.notify(client, f"Saved as run {run_id}.", title="Saved", colour="green")
         return run_id

@@ -20,6 +20,7 @@ from server.api.errors import (
     series_names,
 )
 from server.api.guard import published
+from server.api.limits import refuse_metrics_past_limit
 from server.api.schemas import (
     ColumnarSeries,
     LiveAgents,
@@ -95,6 +96,7 @@ def live_agents(live: LiveDep) -> Response:
 @router.get("/metrics", response_model=ColumnarSeries)
 def live_metrics(
     live: LiveDep,
+    settings: SettingsDep,
     series: Annotated[
         SeriesNames | None,
         Query(description="Series to return (repeat or comma-separate; default: all)"),
@@ -106,7 +108,8 @@ def live_metrics(
     ] = "first",
 ) -> Response:
     """The series recorded since the last reset, columnar as ``/api/runs/{id}/metrics`` (as
-    last published; never waits for the simulation)."""
+    last published; never waits for the simulation); 413 past the response limit, naming the
+    largest ``max_points`` that fits."""
     names = series_names(series)
     state = live.state()
     record = state.record
@@ -115,7 +118,10 @@ def live_metrics(
             raise HTTPException(404, "swarm: one swarm flies (no compare.algorithm is set)")
         record = state.second_record
     data = {"time": record.time, **record.series}
-    return json_response(columns(data, names, time_window(record.time, max_points=max_points)))
+    index = time_window(record.time, max_points=max_points)
+    other_way = "or save the live run (POST /api/live/save) and export it"
+    refuse_metrics_past_limit(len(index), len(names), settings.max_response_bytes, other_way)
+    return json_response(columns(data, names, index))
 
 
 @router.post("/play", response_model=LiveStatus, responses=BUSY)

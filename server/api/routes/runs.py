@@ -35,7 +35,7 @@ from server.api.limits import (
     analysis_json_bytes,
     csv_bytes,
     largest_fitting,
-    metrics_json_bytes,
+    refuse_metrics_past_limit,
     refuse_past_limit,
 )
 from server.api.schemas import (
@@ -258,15 +258,10 @@ def get_metrics(
     if data is None:
         raise HTTPException(404, f"run {run_id} has no series ({run['status']}: {run['error']})")
     index = time_window(data["time"], t_min=t_min, t_max=t_max, max_points=max_points)
-    size = metrics_json_bytes(len(index), len(names))
-    limit = settings.max_response_bytes
-    fit = largest_fitting(lambda n: metrics_json_bytes(n, len(names)), limit, 2, len(index))
-    refuse_past_limit(
-        f"the {len(index)} samples of {len(names)} series",
-        size,
-        limit,
-        "max_points",
-        fit,
+    size = refuse_metrics_past_limit(
+        len(index),
+        len(names),
+        settings.max_response_bytes,
         f"ask for fewer series, or download them whole with GET /api/runs/{run_id}/export"
         "?format=csv",
     )
