@@ -1,41 +1,43 @@
-"""Whether numba is compiling a kernel right now, in any thread of this process.
+"""Whether numba is compiling a kernel right now, and in which thread.
 
 A kernel compiles on its first use on a machine (then loads from numba's cache), which takes
 seconds: a live control that waits behind one would time out. numba announces each compilation
-(``numba:compile`` events, not sent for a kernel loaded from the cache); :data:`WATCH` counts
-them, so that a waiting control can answer at once that the engine is compiling.
+(``numba:compile`` events, sent in the compiling thread and not for a kernel loaded from the
+cache); :data:`WATCH` counts them per thread, so that a control waiting for a simulation
+thread can answer at once that this thread is compiling.
 """
 
 from __future__ import annotations
 
 import threading
+from collections import Counter
 from typing import Any
 
 from numba.core import event
 
 
 class CompileWatch(event.Listener):
-    """Counts the compilations in progress and those finished since the process started."""
+    """Counts the compilations in progress, by thread, and those finished since the process
+    started."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._active = 0
+        self._active: Counter[int] = Counter()  # thread ident -> compilations in progress
         self._finished = 0
 
     def on_start(self, event: Any) -> None:
         with self._lock:
-            self._active += 1
+            self._active[threading.get_ident()] += 1
 
     def on_end(self, event: Any) -> None:
         with self._lock:
-            self._active -= 1
+            self._active[threading.get_ident()] -= 1
             self._finished += 1
 
-    @property
-    def active(self) -> bool:
-        """A kernel is compiling now."""
+    def compiling(self, thread: int | None) -> bool:
+        """Whether thread ``thread`` (an ident) is compiling a kernel now."""
         with self._lock:
-            return self._active > 0
+            return thread is not None and self._active[thread] > 0
 
     @property
     def finished(self) -> int:
@@ -53,6 +55,6 @@ class EngineCompiling(TimeoutError):
 
     def __init__(self) -> None:
         super().__init__(
-            "the engine is compiling a kernel (its first use on this machine); try again in a "
-            "few seconds ('swarmlab warm' compiles every kernel once after installing)"
+            "the live simulation is compiling a kernel (its first use since installing); try "
+            "again in a few seconds ('swarmlab warm' compiles every kernel once after installing)"
         )

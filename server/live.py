@@ -64,7 +64,7 @@ COMMAND_TIMEOUT = 10.0
 """Longest wait for the simulation thread to take a command [s of wall time]; past it the
 command is dropped and the caller gets TimeoutError."""
 
-COMPILE_GRACE = 0.5
+COMPILE_GRACE = 1.0
 """How long a control waits [s of wall time] for a simulation thread that is compiling a kernel
 before it answers :class:`~server.compiling.EngineCompiling` (instead of waiting out
 :data:`COMMAND_TIMEOUT`)."""
@@ -311,7 +311,7 @@ class LiveSession:
             waited = time.monotonic() - sent
             if not self._running():
                 self._serve_here()
-            elif waited > COMPILE_GRACE and WATCH.active and command.cancel():
+            elif waited > COMPILE_GRACE and self._compiling() and command.cancel():
                 raise EngineCompiling()
             elif waited > COMMAND_TIMEOUT and command.cancel():
                 raise TimeoutError(
@@ -319,6 +319,10 @@ class LiveSession:
                 )
             command.done.wait(POLL)
         return command.outcome()
+
+    def _compiling(self) -> bool:
+        """Whether the simulation thread is compiling a kernel now."""
+        return self._thread is not None and WATCH.compiling(self._thread.ident)
 
     def _running(self) -> bool:
         return self._thread is not None and self._thread.is_alive() and not self._stop.is_set()

@@ -145,12 +145,13 @@ def test_a_stall_is_not_caught_up_by_racing():
 def test_numba_compilations_are_counted():
     before = WATCH.finished
     numba.njit(lambda x: x + 1)(1)  # a new function: compiled, not loaded from the cache
-    assert WATCH.finished > before and not WATCH.active
+    assert WATCH.finished > before and not WATCH.compiling(threading.get_ident())
 
 
 def test_a_control_behind_a_compiling_kernel_answers_at_once(session):
     """While the simulation thread compiles (here: a step that says it compiles and waits),
-    a control is refused with EngineCompiling after COMPILE_GRACE, not COMMAND_TIMEOUT."""
+    a control is refused with EngineCompiling after COMPILE_GRACE, not COMMAND_TIMEOUT; a
+    compilation in another thread holds nothing back."""
     compiling, release = threading.Event(), threading.Event()
     take_step = session._take_step
 
@@ -172,6 +173,11 @@ def test_a_control_behind_a_compiling_kernel_answers_at_once(session):
         release.set()
     session._take_step = take_step
     assert session.set_params({"swarm.v_ref": 3.0}).swarm.v_ref == 3.0  # taken once compiled
+    WATCH.on_start(None)  # this (the caller's) thread compiling
+    try:
+        assert session.set_params({"swarm.v_ref": 2.0}).swarm.v_ref == 2.0
+    finally:
+        WATCH.on_end(None)
 
 
 def test_speed_is_bounded():

@@ -45,7 +45,7 @@ router = APIRouter(
 BUSY = {
     503: error_response(
         "The simulation thread did not take the control: it is compiling a kernel (answered "
-        "after 0.5 s), or it did not take it within 10 s",
+        "after 1 s), or it did not take it within 10 s",
         headers=RETRY_AFTER,
     )
 }
