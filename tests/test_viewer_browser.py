@@ -14,6 +14,7 @@ import pytest
 from server.export import write_run_folder
 from server.live import LiveSession
 from server.viewer import Viewer
+from server.viewer.typed_entry import box_id
 from sim.config import load_config
 from sim.simulation import run_config
 from tests.helpers import CHROMIUM, launch_chromium, open_viewer_page, wait_for
@@ -89,6 +90,73 @@ def test_a_slider_change_reaches_the_engine(page_and_viewer):
     box.fill("2.5")
     box.press("Enter")
     assert wait_for(lambda: viewer.session.snapshot().config.swarm.v_ref == 2.5, 30)
+
+
+def type_keys(box, text, check):
+    """Type ``text`` into ``box`` key by key over what it shows, and call ``check()`` after
+    each key, once the box shows it (the browser has handled the key)."""
+    box.click()
+    box.press("Control+a")
+    for end, key in enumerate(text, 1):
+        box.press(key)
+        shown = text[:end]
+        assert wait_for(lambda shown=shown: box.input_value() == shown), box.input_value()
+        check()
+
+
+def test_a_typed_value_applies_once_when_confirmed(page_and_viewer, monkeypatch):
+    page, viewer = page_and_viewer
+    session, controls = viewer.session, viewer.gui.controls
+    changes = []
+    set_params = session.set_params
+
+    def recorded(change):
+        changes.append(change)
+        return set_params(change)
+
+    monkeypatch.setattr(session, "set_params", recorded)
+    speed = controls.controls["swarm.v_ref"].box
+    before = session.snapshot().config.swarm.v_ref
+    box = input_of(page, "Reference speed")
+
+    def untouched():  # no keystroke reached the server, nor the session
+        assert session.snapshot().config.swarm.v_ref == before and speed.value == before
+
+    def says(words):
+        page.get_by_text(words, exact=False).first.wait_for(timeout=TIMEOUT)
+
+    type_keys(box, "25", untouched)
+    box.press("Tab")  # leaving the box confirms it
+    says("Reference speed: 25 m/s is out of range; it must be from 0 to 20 m/s.")
+    says(f"It stays at {before:g} m/s.")
+    for text, words in (
+        ("20.5", "Reference speed: 20.5 m/s is out of range"),
+        ("1e9", "Reference speed: 1e+09 m/s is out of range"),
+        ("abc", 'Reference speed: "abc" is not a number.'),
+    ):
+        type_keys(box, text, untouched)
+        box.press("Enter")
+        says(words)
+        assert box.input_value() == f"{before:g}"
+        untouched()
+    type_keys(box, "9", untouched)
+    box.press("Escape")  # drops what was typed
+    assert box.input_value() == f"{before:g}"
+    type_keys(box, "7.5", untouched)
+    box.press("Enter")
+    assert wait_for(lambda: session.snapshot().config.swarm.v_ref == 7.5)
+    assert wait_for(lambda: box.input_value() == "7.5")
+    assert changes == [{"swarm.v_ref": 7.5}]  # once, the confirmed value
+    drones = page.get_by_label("Number of drones")
+    type_keys(drones, "2.5", lambda: None)
+    drones.press("Enter")
+    says("Number of drones: 2.5 is not a whole number. It stays at 30.")
+    assert controls.pending == {} and drones.input_value() == "30"
+    # a slider dragged (here clicked at three quarters of 0..20 m/s) applies at once
+    track = page.locator(f'[id="{box_id(speed)}"]').bounding_box()
+    page.mouse.click(track["x"] + 0.75 * track["width"], track["y"] + track["height"] / 2)
+    assert wait_for(lambda: abs(session.snapshot().config.swarm.v_ref - 15.0) < 1.0)
+    assert changes[-1]["swarm.v_ref"] == session.snapshot().config.swarm.v_ref
 
 
 def test_a_stored_run_replays(page_and_viewer, tmp_path):

@@ -17,11 +17,14 @@ bounds. We declare a GUI range in the model rather than widen the sliders to the
 because the bounds are validation limits for presets and the REST API (a reference speed up
 to 100 m/s, a distance up to 1000 m): a slider over them would be too coarse to use, while
 the range a class needs sits beside the bounds it must stay inside (``sim._params.param``
-checks that). A value outside the range typed into the box is refused with a notification
-and the control shows the value in force again; it is never applied, nor clipped later (the
-browser would clip a value outside the slider when the box loses focus). A value in force
-outside the GUI range (set through the REST API) widens the control's range to include it,
-so the slider shows it truthfully and the box never clips it.
+checks that). A value in force outside the GUI range (set through the REST API) widens the
+control's range to include it, so the slider shows it truthfully and the box never clips it.
+
+A value typed into a number box applies once, when it is confirmed by Enter or by leaving the
+box (``server.viewer.typed_entry``): the keystrokes never reach the session. A confirmed text
+that is not a number, not whole where drones are counted, or out of range is refused with a
+notification in words and the box shows the value in force again, which stays as it was. A
+slider dragged applies at once.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
 from server.live import LiveSession
+from server.viewer.typed_entry import Refused, TypedEntry, parse_number
 from sim._params import gui_range_of, is_live, title_of, toggle_of, unit_of
 from sim.algorithms import known_algorithms
 from sim.config import Config, ConfigError, apply_overrides, validate_config
@@ -332,7 +336,9 @@ class Control:
 
     ``refuse(value, current)`` says in words why a GUI value is out of range (None: in
     range); ``describe(value)`` is a value in words ("6 m/s", "Point mass", "off");
-    ``fit(value)`` sets a slider's ends for the value in force.
+    ``fit(value)`` sets a slider's ends for the value in force. ``box`` is the widget a
+    value can be typed into, and ``parse(text)`` the value a text confirmed there stands for
+    (raising :class:`~server.viewer.typed_entry.Refused`).
     """
 
     key: str
@@ -344,6 +350,8 @@ class Control:
     refuse: Callable[[Any, Any], str | None] = lambda value, current: None
     describe: Callable[[Any], str] = str
     fit: Callable[[Any], None] = lambda value: None
+    box: viser.GuiInputHandle[Any] | None = None
+    parse: Callable[[str], Any] = str
 
 
 def config_value(config: BaseModel, key: str) -> Any:
@@ -368,6 +376,7 @@ class ControlSet:
         self._session = session
         self._notify = notify
         self._lock = threading.RLock()
+        self._typed = TypedEntry(gui)
         self._quiet = False
         self._shown: dict[str, Any] = {}
         """Each control's value as last shown or handled: a control that reads otherwise holds
@@ -504,6 +513,9 @@ class ControlSet:
         def describe(v: Any) -> str:
             return format_number(v, unit)
 
+        def parse(text: str) -> Any:
+            return parse_number(text, integer=integer)
+
         if toggle is None:
             self._register(
                 Control(
@@ -516,6 +528,8 @@ class ControlSet:
                     refuse,
                     describe,
                     fit,
+                    number,
+                    parse,
                 )
             )
             return
@@ -532,7 +546,9 @@ class ControlSet:
             show_number(v)
 
         self._register(
-            Control(key, live, read, show, [switch, number], title, refuse, describe, fit)
+            Control(
+                key, live, read, show, [switch, number], title, refuse, describe, fit, number, parse
+            )
         )
 
     def _number_input(
@@ -576,7 +592,9 @@ class ControlSet:
         title: str = "",
         describe: Callable[[Any], str] = str,
     ) -> None:
-        """A widget showing a transformed value of ``key`` (e.g. an orientation for u_ref)."""
+        """A widget showing a transformed value of ``key`` (e.g. an orientation for u_ref);
+        a number typed into a slider's or number input's box is transformed the same way."""
+        typed = isinstance(handle, viser.GuiSliderHandle | viser.GuiNumberHandle)
         self._register(
             Control(
                 key,
@@ -586,6 +604,8 @@ class ControlSet:
                 [handle],
                 title,
                 describe=describe,
+                box=handle if typed else None,
+                parse=lambda text: to_value(parse_number(text, integer=False)),
             )
         )
 
@@ -594,6 +614,10 @@ class ControlSet:
         self._shown[control.key] = control.read()
         for handle in control.handles:
             handle.on_update(lambda event, c=control: self._changed(c, event.client))
+        if control.box is not None:
+            self._typed.hold(
+                control.box, lambda client, text, c=control: self._typed_in(c, client, text)
+            )
 
     # ---------------------------------------------------------------- changes
 
@@ -609,14 +633,39 @@ class ControlSet:
     def _handle_change(self, control: Control, client: viser.ClientHandle | None) -> None:
         """Apply, queue or refuse the value ``control`` reads (called under the lock)."""
         value = control.read()
-        current = self.pending.get(control.key, config_value(self._session.config, control.key))
+        if self._decide(control, value, client):
+            control.fit(value)
+
+    def _typed_in(self, control: Control, client: viser.ClientHandle | None, text: str) -> None:
+        """Apply, queue or refuse a ``text`` confirmed in ``control``'s box; the box then
+        shows the value in force."""
+        with self._lock:
+            try:
+                value = control.parse(text)
+            except Refused as why:
+                stays = f" It stays at {control.describe(self._in_force(control))}."
+                self._refuse(
+                    control, client, f"{control.key}: {why}", f"{control.title}: {why}.{stays}"
+                )
+                return
+            if self._decide(control, value, client):
+                self._display(control, value)
+
+    def _in_force(self, control: Control) -> Any:
+        """The value of ``control``'s key: waiting for a restart, else the session's."""
+        return self.pending.get(control.key, config_value(self._session.config, control.key))
+
+    def _decide(self, control: Control, value: Any, client: viser.ClientHandle | None) -> bool:
+        """Apply, queue or refuse ``value`` for ``control`` (under the lock): False when it
+        was refused, and the control shows the value in force again."""
+        current = self._in_force(control)
         if same_value(value, current):
-            return
+            return True
         refusal = control.refuse(value, current)
         if refusal is not None:
             self._refuse(control, client, f"{control.key}: {value} is out of range", refusal)
             self._display(control, current)
-            return
+            return False
         try:
             if control.live:
                 self._session.set_params({control.key: value})
@@ -627,8 +676,8 @@ class ControlSet:
         except ConfigError as err:
             self._refuse(control, client, str(err), plain_message(str(err)))
             self._display(control, current)
-            return
-        control.fit(value)
+            return False
+        return True
 
     def _refuse(
         self, control: Control, client: viser.ClientHandle | None, error: str, notice: str
