@@ -263,6 +263,7 @@ def test_the_dashboard_starts_a_study_and_shows_it_live(dashboard_url, tmp_path)
         browser = launch_chromium(playwright, webgl=False)
         page = browser.new_page(viewport={"width": 1300, "height": 1100})
         page.goto(f"{dashboard_url}#/studies")
+        page.check("#show-keys")  # a study is written by its keys
         page.fill("#study-launch textarea", json.dumps({**spec, "trials": 0}))
         page.click("#study-button")
         page.wait_for_function(

@@ -29,11 +29,17 @@ from tests.helpers import CHROMIUM, launch_chromium, open_viewer_page, wait_for
 
 SNAKE = re.compile(r"\b[a-z]+_[a-z0-9_]+\b")
 SPEC = re.compile(r"spec\s*§", re.IGNORECASE)
+DOTTED = re.compile(r"\b[a-z][a-z0-9_]*\.[a-z_][a-z0-9_]*\b")
 
 
 def plain(text: str) -> list[str]:
     """What in ``text`` is not plain words: snake_case identifiers and spec references."""
     return SNAKE.findall(text) + SPEC.findall(text)
+
+
+def words_only(text: str) -> list[str]:
+    """What in ``text`` is not plain words, dotted config keys (``swarm.v_ref``) included."""
+    return plain(text) + DOTTED.findall(text)
 
 
 def param_models() -> set[type[BaseModel]]:
@@ -170,7 +176,7 @@ def test_every_control_has_a_plain_label_and_plain_choices(viewer):
         for option in getattr(handle, "options", ()):
             assert not plain(option), (handle.label, option)
     v_ref = controls.controls["swarm.v_ref"].handles[0]
-    assert v_ref.label == "Reference speed [m/s]" and "swarm.v_ref" in v_ref.hint
+    assert v_ref.label == "Reference speed [m/s]" and v_ref.hint == "Reference (migration) speed"
     assert controls.controls["swarm.max_a"].handles[1].label == "Acceleration limit [m/s²]"
     assert controls.controls["swarm.nb_agents"].handles[0].label == "Number of drones ⟳"
     toggle, number = controls.controls["swarm.r"].handles
@@ -179,6 +185,18 @@ def test_every_control_has_a_plain_label_and_plain_choices(viewer):
         if hasattr(chart, "series"):
             assert not plain(chart.title), chart.title
             assert all(not plain(s["label"]) for s in chart.series), chart.title
+
+
+def test_every_tooltip_is_words(viewer):
+    handles = viewer.server.gui._gui_input_handle_from_uuid.values()  # every panel's widgets
+    hints = [h.hint for h in handles if getattr(h, "hint", None)]
+    assert len(hints) > 60
+    for hint in hints:
+        assert not words_only(hint), hint
+    controls = viewer.gui.controls.controls
+    assert controls["swarm.nb_agents"].handles[0].hint.endswith("· applied by Apply and restart")
+    r0_rep = controls["vasarhelyi.r0_rep"].handles[0].hint
+    assert r0_rep == "Spring rest length of repulsion/attraction (off: Reference distance)"
 
 
 def test_a_choice_shown_in_words_applies_its_registry_name(viewer):
@@ -328,6 +346,19 @@ def test_no_panel_text_is_a_config_key_or_a_spec_reference(page):
         "Quadcopter controller test",  # the Drone tab's preset, by its title
     ):
         assert words in everything, words
+
+
+@pytest.mark.browser
+def test_a_tooltip_reads_in_words(page):
+    box = (
+        page.locator("label", has_text="Reference distance")
+        .locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+        .get_by_role("textbox")
+    )
+    box.hover()
+    tooltip = page.get_by_role("tooltip")
+    tooltip.wait_for(timeout=TIMEOUT)
+    assert tooltip.inner_text() == "Reference inter-agent distance"
 
 
 @pytest.mark.browser

@@ -1,9 +1,11 @@
 // The runs dashboard: list and launch runs, one run's charts, two runs compared (paper Fig. 7).
 import { drawChart } from "./charts.js";
 import { studiesView, studyView } from "./studies.js";
+import { humanise, loadLabels, named, setShowKeys, setting, showKeys, title, titleUnit, word } from "./words.js";
 
 const main = document.getElementById("main");
 const tokenInput = document.getElementById("token");
+const keysSwitch = document.getElementById("show-keys");
 const COLORS = ["#1f6feb", "#d9480f"];
 const SERIES_COLORS = ["#1f6feb", "#12b76a", "#7a5af8"];  // several series of one run
 const DASHES = [null, "6 3", "2 2"];  // several series of each of two runs
@@ -12,6 +14,8 @@ let timer = null;
 
 tokenInput.value = localStorage.getItem("swarmlab-token") || "";
 tokenInput.addEventListener("change", () => localStorage.setItem("swarmlab-token", tokenInput.value));
+keysSwitch.checked = showKeys();
+keysSwitch.addEventListener("change", () => { setShowKeys(keysSwitch.checked); route(); });
 
 async function api(path, options = {}) {
   const headers = { ...(options.headers || {}) };
@@ -23,7 +27,7 @@ async function api(path, options = {}) {
   if (!res.ok) {
     const detail = data && data.detail;
     const text = Array.isArray(detail)
-      ? detail.map((d) => `${d.field || d.loc.join(".")}: ${d.msg}`).join("\n")
+      ? detail.map((d) => `${title(d.field || d.loc.join("."))}: ${d.msg}`).join("\n")
       : detail || res.statusText;
     const error = new Error(text); error.status = res.status; throw error;
   }
@@ -44,10 +48,11 @@ const fmt = (v, digits = 3) => (v === null || v === undefined ? "–" : +(+v).to
 const when = (iso) => (iso ? new Date(iso).toLocaleString() : "–");
 // A run's name: its title, or its preset, and what it changed, so that runs of one preset differ.
 const runName = (run, fallback) => {
-  const changes = Object.entries(run.overrides || {}).map(([k, v]) => `${k}=${JSON.stringify(v)}`);
-  const base = run.title || run.preset || fallback;
+  const changes = Object.entries(run.overrides || {}).map(([k, v]) => setting(k, v));
+  const base = named(run.title || run.preset || fallback);
   return changes.length ? `${base} · ${changes.join(", ")}` : base;
 };
+const drones = (n) => `${n} ${n === 1 ? "drone" : "drones"}`;
 const badge = (status) => h("span", { class: `status ${status}` }, status);
 
 function parseValue(text) {
@@ -63,18 +68,22 @@ const isPresenter = async () => (await access).role === "presenter";
 async function listView() {
   const presenter = await isPresenter();
   const presets = presenter ? await api("/api/presets") : [];
+  const presetName = (p) => (showKeys() ? `${p.name} (${p.algorithm}, ${p.nb_agents})`
+    : `${p.title || humanise(p.name)} (${word(p.algorithm)}, ${drones(p.nb_agents)})`);
+  const field = (key, attrs) => h("label", {}, titleUnit(key), h("input", { name: key, type: "number", ...attrs }));
   const launch = h("form", { class: "launch", id: "launch" },
-    h("label", {}, "Preset", h("select", { name: "preset" },
-      presets.map((p) => h("option", { value: p.name }, `${p.name} (${p.algorithm}, ${p.nb_agents})`)))),
-    h("label", {}, "Agents", h("input", { name: "swarm.nb_agents", type: "number", min: 1 })),
-    h("label", {}, "End time [s]", h("input", { name: "sim.end_time", type: "number", min: 0, step: "any" })),
-    h("label", {}, "Seed", h("input", { name: "sim.seed", type: "number", min: 0 })),
-    h("label", {}, "Algorithm", h("select", { name: "swarm.algorithm" },
-      h("option", { value: "" }, "(preset's)"), h("option", {}, "vasarhelyi"), h("option", {}, "olfati_saber"))),
-    h("label", {}, "Delay [s]", h("input", { name: "realism.delay", type: "number", min: 0, step: "any", placeholder: "0" })),
-    h("label", {}, "GPS error [m]", h("input", { name: "realism.gps_sigma", type: "number", min: 0, step: "any", placeholder: "0" })),
-    h("label", {}, "Packet loss", h("input", { name: "realism.packet_loss", type: "number", min: 0, max: 1, step: "any", placeholder: "0" })),
-    h("textarea", { name: "extra", placeholder: "more overrides, one per line: swarm.v_ref=4" }),
+    h("label", { class: "wide" }, "Preset", h("select", { name: "preset" },
+      presets.map((p) => h("option", { value: p.name }, presetName(p))))),
+    field("swarm.nb_agents", { min: 1 }),
+    field("sim.end_time", { min: 0, step: "any" }),
+    field("sim.seed", { min: 0 }),
+    h("label", {}, title("swarm.algorithm"), h("select", { name: "swarm.algorithm" },
+      h("option", { value: "" }, "as in the preset"),
+      ["vasarhelyi", "olfati_saber"].map((name) => h("option", { value: name }, word(name))))),
+    field("realism.delay", { min: 0, step: "any", placeholder: "0" }),
+    field("realism.gps_sigma", { min: 0, step: "any", placeholder: "0" }),
+    field("realism.packet_loss", { min: 0, max: 1, step: "any", placeholder: "0" }),
+    showKeys() ? h("textarea", { name: "extra", placeholder: "more settings by key, one per line: swarm.v_ref=4" }) : "",
     h("button", { type: "submit", id: "launch-button" }, "Launch run"),
     h("div", { class: "error", id: "launch-error" }));
   const placeholders = () => {
@@ -91,7 +100,7 @@ async function listView() {
       const value = launch[key].value.trim();
       if (value) overrides[key] = parseValue(value);
     }
-    for (const line of launch.extra.value.split("\n")) {
+    for (const line of (launch.extra ? launch.extra.value : "").split("\n")) {
       const at = line.indexOf("=");
       if (at > 0) overrides[line.slice(0, at).trim()] = parseValue(line.slice(at + 1).trim());
     }
@@ -112,7 +121,7 @@ async function listView() {
     const [a, b] = [...state.selected]; location.hash = `#/compare/${a}/${b}`;
   } }, "Compare selected (2)");
   const filter = h("select", { onchange: () => { state.status = filter.value; state.offset = 0; refresh(); } },
-    h("option", { value: "" }, "all statuses"), STATUSES.map((s) => h("option", { value: s }, s)));
+    h("option", { value: "" }, "every status"), STATUSES.map((s) => h("option", { value: s }, s)));
   const prev = h("button", { class: "plain", onclick: () => { state.offset = Math.max(0, state.offset - state.limit); refresh(); } }, "‹ newer");
   const next = h("button", { class: "plain", onclick: () => { state.offset += state.limit; refresh(); } }, "older ›");
 
@@ -125,9 +134,9 @@ async function listView() {
         if (e.target.checked) state.selected.add(run.id); else state.selected.delete(run.id);
         compare.disabled = state.selected.size !== 2;
       } })),
-      h("td", {}, h("a", { href: `#/runs/${run.id}` }, runName(run, run.id.slice(0, 8)))),
+      h("td", { class: "name" }, h("a", { href: `#/runs/${run.id}` }, runName(run, run.id.slice(0, 8)))),
       h("td", {}, badge(run.status), run.status === "running" ? ` ${Math.round(run.progress * 100)}%` : ""),
-      h("td", {}, run.algorithm), h("td", {}, run.nb_agents), h("td", {}, fmt(run.end_time)),
+      h("td", {}, word(run.algorithm)), h("td", {}, run.nb_agents), h("td", {}, fmt(run.end_time)),
       h("td", {}, fmt(run.wall_seconds)), h("td", {}, when(run.created_at)))));
     pager.textContent = `${page.total ? state.offset + 1 : 0}–${state.offset + page.items.length} of ${page.total}`;
     prev.disabled = state.offset === 0; next.disabled = state.offset + page.items.length >= page.total;
@@ -141,8 +150,8 @@ async function listView() {
         "You are watching: these are the runs the presenter published."),
     h("section", {}, h("h2", {}, "Runs"),
       h("div", { class: "toolbar" }, filter, compare, prev, pager, next),
-      h("table", { id: "runs" }, h("thead", {}, h("tr", {}, ["", "run", "status", "algorithm", "agents",
-        "end time [s]", "wall [s]", "created"].map((c) => h("th", {}, c)))), table)));
+      h("table", { id: "runs" }, h("thead", {}, h("tr", {}, ["", "Run", "Status", "Algorithm", "Drones",
+        "Duration [s]", "Computed in [s]", "Created"].map((c) => h("th", {}, c)))), table)));
   await refresh();
 }
 
@@ -176,21 +185,22 @@ function fig7(container, runs, series) {
     lines: series.map((s, k) => ({ label: `${tag(k)}mean`, color: COLORS[k], x: s.time, y: s[`${base}_mean`], width: 2 })),
     refs: refsOf(runs, refs),
   });
-  banded("distance", "Inter-agent distance (min / mean / max)", "m", "dist_nbr", (c) => [
-    { label: "d_ref", value: c.swarm.d_ref, color: "#12b76a" },
-    { label: "2 r_coll", value: 2 * c.swarm.r_coll, color: "#f04438" }]);
+  banded("distance", "Distance between neighbours (min / mean / max)", "m", "dist_nbr", (c) => [
+    { label: title("swarm.d_ref"), value: c.swarm.d_ref, color: "#12b76a" },
+    { label: `2 × ${title("swarm.r_coll")}`, value: 2 * c.swarm.r_coll, color: "#f04438" }]);
   banded("speed", "Speed (min / mean / max)", "m/s", "speed", (c) => [
-    { label: "v_ref", value: c.swarm.v_ref, color: "#12b76a" },
-    { label: "max_v", value: c.swarm.max_v, color: "#f04438" }]);
-  const plain = (id, title, names, opts = {}) => drawChart(container, {
-    id, title, ...opts,
-    lines: series.flatMap((s, k) => names.map((name, j) => ({
-      label: `${tag(k)}${name}`, x: s.time, y: s[name], width: 2,
+    { label: title("swarm.v_ref"), value: c.swarm.v_ref, color: "#12b76a" },
+    { label: title("swarm.max_v"), value: c.swarm.max_v, color: "#f04438" }]);
+  // names: the series, each with the words of its legend ({safety_agents: "drones"})
+  const plain = (id, heading, names, opts = {}) => drawChart(container, {
+    id, title: heading, ...opts,
+    lines: series.flatMap((s, k) => Object.entries(names).map(([name, label], j) => ({
+      label: `${tag(k)}${label}`, x: s.time, y: s[name], width: 2,
       color: runs.length > 1 ? COLORS[k] : SERIES_COLORS[j], dash: runs.length > 1 ? DASHES[j] : null,
     }))),
   });
-  plain("order", "Order", ["order"], { yMax: 1 });
-  plain("connectivity", "Connectivity λ2/N", ["connectivity"]);
+  plain("order", "Order", { order: "order" }, { yMax: 1 });
+  plain("connectivity", "Connectivity λ2/N", { connectivity: "connectivity" });
   return plain;
 }
 
@@ -200,9 +210,9 @@ async function runView(id) {
   const active = run.status === "queued" || run.status === "running";
   const facts = h("div", { class: "facts" },
     h("span", {}, "status ", badge(run.status), active ? h("progress", { max: 1, value: run.progress }) : ""),
-    h("span", {}, "algorithm ", h("b", {}, run.algorithm)), h("span", {}, "agents ", h("b", {}, run.nb_agents)),
-    h("span", {}, "end time ", h("b", {}, `${fmt(run.end_time)} s`)), h("span", {}, "seed ", h("b", {}, run.seed)),
-    h("span", {}, "wall ", h("b", {}, `${fmt(run.wall_seconds)} s`)),
+    h("span", {}, "algorithm ", h("b", {}, word(run.algorithm))), h("span", {}, "drones ", h("b", {}, run.nb_agents)),
+    h("span", {}, "duration ", h("b", {}, `${fmt(run.end_time)} s`)), h("span", {}, "seed ", h("b", {}, run.seed)),
+    h("span", {}, "computed in ", h("b", {}, `${fmt(run.wall_seconds)} s`)),
     h("span", {}, "real-time factor ", h("b", {}, fmt(run.real_time_factor))),
     h("span", {}, "version ", h("b", {}, run.version || "–")), h("span", {}, "created ", h("b", {}, when(run.created_at))));
   const links = !presenter ? "" : h("div", { class: "toolbar" },
@@ -220,12 +230,12 @@ async function runView(id) {
   try {
     const series = await metricsOf(id);
     const plain = fig7(charts, [run], [series]);
-    plain("safety", "Safety", ["safety_agents", "safety_obstacles"], { yMax: 1 });
-    plain("union", "Union", ["union"], { yMax: 1 });
+    plain("safety", "Safety", { safety_agents: "between drones", safety_obstacles: "from obstacles" }, { yMax: 1 });
+    plain("union", "Union", { union: "union" }, { yMax: 1 });
     drawChart(charts, { id: "accel", title: "Acceleration (min / mean / max)", unit: "m/s²",
       bands: [{ color: COLORS[0], x: series.time, lo: series.accel_min, hi: series.accel_max }],
       lines: [{ label: "mean", color: COLORS[0], x: series.time, y: series.accel_mean, width: 2 }],
-      refs: [{ label: "max_a", value: run.config.swarm.max_a, color: "#f04438" }] });
+      refs: [{ label: title("swarm.max_a"), value: run.config.swarm.max_a, color: "#f04438" }] });
     drawChart(charts, { id: "obstacles", title: "Distance to the nearest obstacle", unit: "m",
       lines: [{ label: "min", color: COLORS[0], x: series.time, y: series.dist_obs_min }],
       refs: [{ label: "0", value: 0, color: "#f04438" }] });
@@ -242,7 +252,7 @@ async function compareView(a, b) {
     h("div", { class: "facts" }, runs.map((run, k) => h("span", {},
       h("b", { style: `color:${COLORS[k]}` }, `${"AB"[k]}: `),
       h("a", { href: `#/runs/${run.id}` }, runName(run, run.id.slice(0, 8))),
-      ` (${run.algorithm}, ${run.nb_agents} agents) `,
+      ` (${word(run.algorithm)}, ${drones(run.nb_agents)}) `,
       viewerLink(run, "3D viewer"))))), charts);
   fig7(charts, runs, series);
 }
@@ -269,6 +279,7 @@ const studyUi = { main, api, h, schedule: (fn, ms) => { clearTimeout(timer); tim
 
 async function route() {
   clearTimeout(timer);
+  await labelsLoaded;
   const parts = location.hash.replace(/^#\/?/, "").split("/").filter(Boolean);
   try {
     if (parts[0] === "runs" && parts[1]) await runView(parts[1]);
@@ -281,5 +292,6 @@ async function route() {
   }
 }
 
+const labelsLoaded = loadLabels(api);
 window.addEventListener("hashchange", route);
 route();

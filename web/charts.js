@@ -3,6 +3,7 @@
 
 const SVG = "http://www.w3.org/2000/svg";
 const W = 600, H = 230, M = { l: 52, r: 12, t: 40, b: 30 };
+const LEGEND_ROW = 15;  // height of a row of the legend
 
 function el(name, attrs = {}, parent = null) {
   const node = document.createElementNS(SVG, name);
@@ -22,6 +23,19 @@ function niceTicks(lo, hi, count = 5) {
     ticks.push(+((first + k) * step).toPrecision(12));
   }
   return ticks;
+}
+
+// The legend's items in rows that fit the chart's width: [[{item, x}, ...], ...].
+function legendRows(items) {
+  const rows = [[]];
+  let x = M.l;
+  for (const item of items) {
+    const width = 34 + 6.2 * item.label.length;
+    if (x + width > W - M.r && rows.at(-1).length) { rows.push([]); x = M.l; }
+    rows.at(-1).push({ item, x });
+    x += width;
+  }
+  return rows;
 }
 
 function segments(x, ys) {
@@ -46,14 +60,17 @@ export function drawChart(container, spec) {
   const xs = [...lines, ...bands].flatMap((s) => s.x);
   const ys = [...lines.flatMap((s) => s.y), ...bands.flatMap((b) => [...b.lo, ...b.hi]),
     ...refs.map((r) => r.value)].filter((v) => v !== null && Number.isFinite(v));
+  const legend = legendRows([...lines.filter((s) => s.legend !== false), ...refs]);
+  const top = M.t + LEGEND_ROW * (legend.length - 1);  // room for every row of the legend
+  const height = H + top - M.t, bottom = height - M.b;  // the chart grows by the extra rows
   const box = document.createElement("div");
   box.className = "chart";
-  const svg = el("svg", { viewBox: `0 0 ${W} ${H}`, "data-chart": spec.id, role: "img" }, box);
+  const svg = el("svg", { viewBox: `0 0 ${W} ${height}`, "data-chart": spec.id, role: "img" }, box);
   el("text", { x: M.l, y: 16, class: "title" }, svg).textContent =
     spec.title + (spec.unit ? ` [${spec.unit}]` : "");
   container.appendChild(box);
   if (!xs.length || !ys.length) {
-    el("text", { x: W / 2, y: H / 2, "text-anchor": "middle" }, svg).textContent = "no data";
+    el("text", { x: W / 2, y: height / 2, "text-anchor": "middle" }, svg).textContent = "no data";
     return svg;
   }
   let x0 = Math.min(...xs), x1 = Math.max(...xs);
@@ -64,17 +81,17 @@ export function drawChart(container, spec) {
   }
   const pad = (y1 - y0) * 0.05; if (spec.yMin === undefined) y0 -= pad; if (spec.yMax === undefined) y1 += pad;
   const sx = (v) => M.l + ((v - x0) / (x1 - x0)) * (W - M.l - M.r);
-  const sy = (v) => H - M.b - ((v - y0) / (y1 - y0)) * (H - M.t - M.b);
+  const sy = (v) => bottom - ((v - y0) / (y1 - y0)) * (bottom - top);
   for (const t of niceTicks(y0, y1)) {
     el("line", { x1: M.l, x2: W - M.r, y1: sy(t), y2: sy(t), class: "grid" }, svg);
     el("text", { x: M.l - 6, y: sy(t) + 4, "text-anchor": "end" }, svg).textContent = +t.toPrecision(4);
   }
   for (const t of niceTicks(x0, x1, 8)) {
-    el("text", { x: sx(t), y: H - M.b + 16, "text-anchor": "middle" }, svg).textContent = +t.toPrecision(4);
+    el("text", { x: sx(t), y: bottom + 16, "text-anchor": "middle" }, svg).textContent = +t.toPrecision(4);
   }
-  el("text", { x: W - M.r, y: H - 2, "text-anchor": "end" }, svg).textContent = "time [s]";
-  el("line", { x1: M.l, x2: M.l, y1: M.t, y2: H - M.b, class: "axis" }, svg);
-  el("line", { x1: M.l, x2: W - M.r, y1: H - M.b, y2: H - M.b, class: "axis" }, svg);
+  el("text", { x: W - M.r, y: height - 2, "text-anchor": "end" }, svg).textContent = "time [s]";
+  el("line", { x1: M.l, x2: M.l, y1: top, y2: bottom, class: "axis" }, svg);
+  el("line", { x1: M.l, x2: W - M.r, y1: bottom, y2: bottom, class: "axis" }, svg);
   for (const b of bands) {
     for (const seg of segments(b.x, [b.lo, b.hi])) {
       const pts = seg.map((i) => `${sx(b.x[i])},${sy(b.hi[i])}`)
@@ -93,15 +110,12 @@ export function drawChart(container, spec) {
     el("path", { d, fill: "none", stroke: s.color, "stroke-width": s.width || 1.6, class: "series",
       "stroke-dasharray": s.dash || "none", "data-series": s.label }, svg);
   }
-  const legend = [...lines.filter((s) => s.legend !== false), ...refs];
-  let lx = M.l;
-  for (const item of legend) {
+  legend.forEach((row, k) => row.forEach(({ item, x }) => {
+    const y = 30 + LEGEND_ROW * k;
     const isRef = "value" in item;
-    el("line", { x1: lx, x2: lx + 16, y1: 30, y2: 30, stroke: item.color, "stroke-width": 2,
+    el("line", { x1: x, x2: x + 16, y1: y, y2: y, stroke: item.color, "stroke-width": 2,
       "stroke-dasharray": isRef ? "4 3" : item.dash || "none" }, svg);
-    const label = el("text", { x: lx + 20, y: 34 }, svg);
-    label.textContent = item.label;
-    lx += 28 + 6.2 * item.label.length;
-  }
+    el("text", { x: x + 20, y: y + 4 }, svg).textContent = item.label;
+  }));
   return svg;
 }

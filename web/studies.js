@@ -1,6 +1,7 @@
 // Tuning studies: the list with a launch form, and one study live (fitness against trial with
 // the best so far, the best trials' parameters, parameter importance, the Pareto front).
 import { drawBars, drawXY } from "./study_charts.js";
+import { humanise, named, showKeys, titleUnit, word } from "./words.js";
 
 const ACTIVE = ["queued", "running"];
 const BLUE = "#1f6feb", RED = "#d9480f", GREY = "#98a2b3", GREEN = "#12b76a";
@@ -29,6 +30,8 @@ const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
 
 const fmt = (v, digits = 4) => (v === null || v === undefined ? "–" : +(+v).toPrecision(digits));
 const badge = (h, state) => h("span", { class: `status ${state}` }, state);
+// An objective ("vasarhelyi2018", "order.mean") in words.
+const objective = (name) => (showKeys() ? name : humanise(name));
 
 // ui: {main, api, h, schedule(fn, ms)} from app.js
 export async function studiesView(ui) {
@@ -51,19 +54,23 @@ export async function studiesView(ui) {
       errorBox.textContent = err.message;
     }
   });
+  const launch = showKeys() ? h("section", {}, h("h2", {}, "Start a tuning study"), form)
+    : h("p", { class: "note", id: "study-note" }, "A tuning study starts from a tune file: tick ",
+      h("b", {}, "Show config keys"), " to write one here, or tune the live swarm in the viewer's ",
+      h("b", {}, "Tune the swarm"), " folder.");
   const table = h("tbody");
   async function refresh() {
     const { items } = await api("/api/studies");
     table.replaceChildren(...items.map((s) => h("tr", { "data-study": s.id },
-      h("td", {}, h("a", { href: `#/studies/${s.id}` }, s.title)), h("td", {}, badge(h, s.state)),
-      h("td", {}, s.sampler), h("td", {}, `${s.trials_done} / ${s.trials_total}`),
+      h("td", {}, h("a", { href: `#/studies/${s.id}` }, named(s.title))), h("td", {}, badge(h, s.state)),
+      h("td", {}, word(s.sampler)), h("td", {}, `${s.trials_done} / ${s.trials_total}`),
       h("td", {}, fmt(s.best_value)), h("td", {}, new Date(s.created * 1000).toLocaleString()))));
     if (items.some((s) => ACTIVE.includes(s.state))) schedule(refresh, 1500);
   }
   main.replaceChildren(
-    h("section", {}, h("h2", {}, "Start a tuning study"), form),
+    launch,
     h("section", {}, h("h2", {}, "Studies"), h("table", { id: "studies" },
-      h("thead", {}, h("tr", {}, ["study", "state", "sampler", "trials", "best", "created"].map((c) => h("th", {}, c)))),
+      h("thead", {}, h("tr", {}, ["Study", "State", "Sampler", "Trials", "Best", "Created"].map((c) => h("th", {}, c)))),
       table)));
   await refresh();
 }
@@ -89,14 +96,15 @@ export async function studyView(ui, id) {
     h("span", {}, "state ", badge(h, study.state),
       ACTIVE.includes(study.state) ? h("progress", { max: study.trials_total, value: study.trials_done }) : ""),
     h("span", {}, "trials ", h("b", { id: "study-progress" }, `${study.trials_done} / ${study.trials_total}`)),
-    h("span", {}, "sampler ", h("b", {}, `${study.sampler} (seed ${study.spec.sampler_seed}, batch ${study.spec.batch})`)),
-    h("span", {}, "base ", h("b", {}, study.spec.base)),
-    h("span", {}, `${first}: base `, h("b", {}, fmt(base && base.values[first])),
+    h("span", {}, "sampler ", h("b", {}, `${word(study.sampler)} (seed ${study.spec.sampler_seed}, batch ${study.spec.batch})`)),
+    h("span", {}, "from ", h("b", {}, named(study.spec.base))),
+    h("span", {}, `${objective(first)}: base `, h("b", {}, fmt(base && base.values[first])),
       ", best ", h("b", { id: "study-best" }, fmt(study.best_value))));
   const charts = h("div", { class: "charts", id: "study-charts" });
   const trend = bestSoFar(study.trials, first);
   drawXY(charts, {
-    id: "fitness", title: `${first} against trial (best so far in red)`, xLabel: "trial", yLabel: first,
+    id: "fitness", title: `${objective(first)} against trial (best so far in red)`, xLabel: "trial",
+    yLabel: objective(first),
     points: done.map((t) => ({ x: t.trial, y: t.values[first], color: t.trial === 0 ? GREEN : BLUE,
       r: t.trial === 0 ? 5 : 3.5, label: `trial ${t.trial}: ${fmt(t.values[first])}` })),
     lines: [{ ...trend, color: RED, label: "best so far", step: true }],
@@ -104,12 +112,12 @@ export async function studyView(ui, id) {
       { label: "best so far", color: RED }],
   });
   const importance = Object.entries(study.importance).sort((a, b) => b[1] - a[1]);
-  drawBars(charts, { id: "importance", title: `Parameter importance for ${first} (PED-ANOVA)`,
-    bars: importance.map(([label, value]) => ({ label, value })) });
+  drawBars(charts, { id: "importance", title: `Parameter importance for ${objective(first)} (PED-ANOVA)`,
+    bars: importance.map(([key, value]) => ({ label: titleUnit(key), value })) });
   if (names.length > 1) {
     const front = new Set(study.pareto.map((t) => t.trial));
     drawXY(charts, {
-      id: "pareto", title: "Pareto front", xLabel: names[0], yLabel: names[1],
+      id: "pareto", title: "Pareto front", xLabel: objective(names[0]), yLabel: objective(names[1]),
       points: done.map((t) => ({ x: t.values[names[0]], y: t.values[names[1]],
         color: front.has(t.trial) ? RED : GREY, r: front.has(t.trial) ? 5 : 3.5, label: `trial ${t.trial}` })),
       legend: [{ label: "Pareto front", color: RED }, { label: "other trials", color: GREY }],
@@ -118,7 +126,8 @@ export async function studyView(ui, id) {
   const ranked = [...done].sort((a, b) => b.values[first] - a.values[first]).slice(0, 8);
   const params = Object.keys(study.spec.params);
   const best = h("table", { id: "best-trials" },
-    h("thead", {}, h("tr", {}, ["trial", ...names, ...params, "where"].map((c) => h("th", {}, c)))),
+    h("thead", {}, h("tr", {}, ["Trial", ...names.map(objective), ...params.map(titleUnit), "Where"]
+      .map((c) => h("th", {}, c)))),
     h("tbody", {}, ranked.map((t) => h("tr", {}, h("td", {}, t.trial === 0 ? "0 (base)" : t.trial),
       names.map((n) => h("td", {}, fmt(t.values[n]))), params.map((p) => h("td", {}, fmt(t.params[p]))),
       h("td", {}, t.where || "")))));
@@ -143,7 +152,7 @@ export async function studyView(ui, id) {
       location.hash = "#/studies";
     } }, ACTIVE.includes(study.state) ? "Stop and delete study" : "Delete study"));
   main.replaceChildren(
-    h("section", {}, h("h2", {}, study.title, ` · ${id}`), facts,
+    h("section", {}, h("h2", {}, named(study.title), ` · ${id}`), facts,
       study.error ? h("p", { class: "error" }, study.error) : "", toolbar),
     charts,
     h("section", {}, h("h2", {}, "Best trials"), best));

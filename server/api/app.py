@@ -18,7 +18,7 @@ from server.api import studies
 from server.api.errors import install_error_handlers
 from server.api.guard import GuardMiddleware, authorize, document_access
 from server.api.middleware import AccessLogMiddleware, BodyLimitMiddleware
-from server.api.routes import health, presets, runs
+from server.api.routes import health, labels, presets, runs
 from server.api.routes import live as live_routes
 from server.live import LiveSession
 from server.runs import RunManager
@@ -86,6 +86,7 @@ def create_app(
         app.include_router(module.router, dependencies=[Depends(authorize)])
     studies.install(app)  # /api/studies, presenter only
     app.include_router(health.router)
+    app.include_router(labels.router)
     document_access(app)
     if settings.cors_origins:
         app.add_middleware(

@@ -7,7 +7,7 @@ it, labelled with the field's ``toggle`` ("Limit the neighbourhood radius"), and
 while the checkbox is ticked. Everything a
 person reads is plain words: the label is the field's title with its unit ("Reference speed
 [m/s]"), choices are words ("Point mass", "Olfati-Saber", mapped back to the registry names
-when applied), refusals name the title; the config key and the description are in the hint.
+when applied), refusals name the title, and the hint is the field's description in words.
 Keys declared live apply at once through ``session.set_params``; the others are collected and
 applied by "Apply and restart" (their labels end in ⟳).
 
@@ -44,6 +44,7 @@ import viser
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
+from server.labels import OPTION_WORDS, key_titles, option_word, pretty_unit
 from server.live import LiveSession
 from server.viewer.typed_entry import Refused, TypedEntry, parse_number
 from sim._params import gui_range_of, is_live, title_of, toggle_of, unit_of
@@ -58,64 +59,11 @@ REGISTRY_CHOICES: dict[str, Callable[[], list[str]]] = {
     "swarm.dynamics": known_dynamics,
 }
 
-OPTION_WORDS: dict[str, str] = {
-    # registries
-    "point_mass": "Point mass",
-    "quadcopter": "Quadcopter",
-    "fixed_wing": "Fixed wing",
-    "vasarhelyi": "Vasarhelyi",
-    "olfati_saber": "Olfati-Saber",
-    # navigation modes
-    "migration": "Migration",
-    "goal": "Goal",
-    "self_propulsion": "Self-propulsion",
-    # cylinder layouts
-    "shifted_grid": "Shifted grid (SwarmLab's city)",
-    "grid": "Regular grid",
-    "random_forest": "Random forest",
-    "list": "Listed cylinders",
-    # quirks
-    "anti_alignment": "Anti-alignment (as SwarmLab codes it)",
-    "alignment": "Alignment",
-    "fixed": "Corrected",
-    "swarmlab": "As in SwarmLab",
-    # missions
-    "controller": "Controller test",
-    "path_follower": "Path follower",
-    "path_manager": "Path manager",
-    "path_planner": "Path planner",
-    "fillet": "Lines with fillets",
-    "dubins": "Dubins curves",
-    "straight_rrt": "Straight lines through the city (RRT)",
-    "line": "Line",
-    "orbit": "Orbit",
-    "cylinder": "Cylinders",
-    "box": "Boxes",
-}
-"""Choice values (registry names, ``Literal`` options) in words; others are humanised."""
-
 SNAKE = re.compile(r"\b[a-z][a-z0-9]*(?:_[a-z0-9]+)+\b")
 """A snake_case identifier (what a visible text must not hold)."""
 
 _DOTTED = re.compile(r"\b[a-z][a-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)+\b")
 _QUOTED = re.compile(r"'([A-Za-z0-9_]+)'")
-_UNIT_POWERS = str.maketrans({"2": "²", "3": "³", "4": "⁴", "6": "⁶", "8": "⁸"})
-
-
-def humanise(name: str) -> str:
-    """``"random_forest"`` as ``"Random forest"``."""
-    words = str(name).strip("_").replace("_", " ")
-    return words[:1].upper() + words[1:]
-
-
-def option_word(value: Any) -> str:
-    """A choice value in words (``"point_mass"``: ``"Point mass"``)."""
-    return OPTION_WORDS.get(str(value)) or humanise(str(value))
-
-
-def pretty_unit(unit: str) -> str:
-    """``"m/s^2"`` as ``"m/s²"``."""
-    return re.sub(r"\^(\d)", lambda m: m.group(1).translate(_UNIT_POWERS), unit)
 
 
 def format_number(value: float | None, unit: str = "") -> str:
@@ -152,36 +100,16 @@ class Choices:
 
 
 @cache
-def _key_titles() -> dict[str, str]:
-    """Title of every dotted key of Config and MissionConfig (``"swarm.v_ref"``: ...)."""
-    from sim.mission.config import MissionConfig
-
-    out: dict[str, str] = {}
-
-    def walk(model: type[BaseModel], prefix: str) -> None:
-        for name, info in model.model_fields.items():
-            kind = info.annotation
-            if isinstance(kind, type) and issubclass(kind, BaseModel):
-                walk(kind, f"{prefix}{name}.")
-            else:
-                out.setdefault(f"{prefix}{name}", title_of(model, name))
-
-    walk(Config, "")
-    walk(MissionConfig, "")
-    return out
-
-
-@cache
 def _sections() -> set[str]:
     """The sections of Config and MissionConfig (``"swarm"``, ``"mission"``...)."""
-    return {key.split(".", 1)[0] for key in _key_titles() if "." in key}
+    return {key.split(".", 1)[0] for key in key_titles() if "." in key}
 
 
 @cache
 def _name_titles() -> dict[str, str]:
     """Title of every field name (the first model that has it)."""
     out: dict[str, str] = {}
-    for key, title in _key_titles().items():
+    for key, title in key_titles().items():
         out.setdefault(key.rsplit(".", 1)[-1], title)
     return out
 
@@ -193,8 +121,8 @@ def plain_message(text: str) -> str:
     def key(match: re.Match[str]) -> str:
         name = match.group(0)
         section, last = name.split(".", 1)[0], name.rsplit(".", 1)[-1]
-        if name in _key_titles():
-            return _key_titles()[name]
+        if name in key_titles():
+            return key_titles()[name]
         if section in _sections() and last in _name_titles():
             return _name_titles()[last]
         return name  # not a config key ("e.g", "config.json")
@@ -318,6 +246,14 @@ def _base_type(annotation: Any) -> tuple[Any, bool]:
     return annotation, False
 
 
+def field_hint(description: str, *, live: bool = True) -> str:
+    """A field's description as its tooltip, in words: config keys and identifiers become
+    titles, ``None`` (an optional number off) "off"; "applied by Apply and restart" when it
+    waits for a restart."""
+    text = re.sub(r"\bNone\b", "off", plain_message(description))
+    return text if live else f"{text} · applied by Apply and restart"
+
+
 def field_label(model: type[BaseModel], name: str, *, live: bool = True) -> str:
     """The label of field ``name``: its title and unit, ⟳ when it waits for a restart."""
     title = title_of(model, name)
@@ -419,8 +355,7 @@ class ControlSet:
         live = is_live(model, name)
         label = field_label(model, name, live=live)
         title = title_of(model, name)
-        restart = "" if live else " · applied by Apply and restart"
-        hint = f"{info.description or title} · {key}{restart}"
+        hint = field_hint(info.description or title, live=live)
         value = config_value(self._session.config, key)
         kind, optional = _base_type(info.annotation)
         gui = self._gui

@@ -167,7 +167,9 @@ def build_gui(viewer: GuiHost) -> Gui:
     with gui.add_folder("Simulation"):
         play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
         pause = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
-        step = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT, hint="One step of dt")
+        step = gui.add_button(
+            "Step", icon=viser.Icon.PLAYER_TRACK_NEXT, hint="One time step of the simulation"
+        )
         reset = gui.add_button("Reset", icon=viser.Icon.REFRESH, hint="Start over from t = 0")
         speed = gui.add_dropdown("Speed", list(SPEEDS), initial_value=_speed_label(viewer))
         status = gui.add_markdown("")
@@ -243,7 +245,7 @@ def _add_orientation(viewer: GuiHost, controls: ControlSet) -> None:
         step=1.0,
         initial_value=u_ref_to_orientation(viewer.session.config.swarm.u_ref),
         marks=((0, "S"), (90, "W"), (180, "N"), (270, "E"), (360, "S")),
-        hint="SwarmLab's knob: 180 = north, 270 = east · swarm.u_ref",
+        hint="SwarmLab's knob: 180 = north, 270 = east",
     )
     controls.add_derived(
         "swarm.u_ref",

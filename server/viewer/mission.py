@@ -26,14 +26,15 @@ import numpy as np
 import viser
 from pydantic import BaseModel
 
+from server.labels import humanise
 from server.viewer.controls import (
     Choices,
     Notify,
     config_value,
     field_bounds,
+    field_hint,
     field_label,
     format_number,
-    humanise,
     option_word,
     plain_message,
     pretty_unit,
@@ -312,7 +313,7 @@ class MissionForm:
         label = f"{title} [{unit}]" if unit else title
         if title == title_of(model, name):
             label = field_label(model, name)
-        hint = f"{info.description or ''}{HINTS.get(key, '')} · {key}"
+        hint = field_hint(f"{info.description or title}{HINTS.get(key, '')}")
         value = config_value(self.config, key)
         kind = info.annotation
         if typing.get_origin(kind) is Literal:
