@@ -7,7 +7,7 @@ it, labelled with the field's ``toggle`` ("Limit the neighbourhood radius"), and
 while the checkbox is ticked. Everything a
 person reads is plain words: the label is the field's title with its unit ("Reference speed
 [m/s]"), choices are words ("Point mass", "Olfati-Saber", mapped back to the registry names
-when applied), refusals name the title; the config key and the description are in the hint.
+when applied), refusals name the title, and the hint is the field's description in words.
 Keys declared live apply at once through ``session.set_params``; the others are collected and
 applied by "Apply and restart" (their labels end in ⟳).
 
@@ -17,11 +17,14 @@ bounds. We declare a GUI range in the model rather than widen the sliders to the
 because the bounds are validation limits for presets and the REST API (a reference speed up
 to 100 m/s, a distance up to 1000 m): a slider over them would be too coarse to use, while
 the range a class needs sits beside the bounds it must stay inside (``sim._params.param``
-checks that). A value outside the range typed into the box is refused with a notification
-and the control shows the value in force again; it is never applied, nor clipped later (the
-browser would clip a value outside the slider when the box loses focus). A value in force
-outside the GUI range (set through the REST API) widens the control's range to include it,
-so the slider shows it truthfully and the box never clips it.
+checks that). A value in force outside the GUI range (set through the REST API) widens the
+control's range to include it, so the slider shows it truthfully and the box never clips it.
+
+A value typed into a number box applies once, when it is confirmed by Enter or by leaving the
+box (``server.viewer.typed_entry``): the keystrokes never reach the session. A confirmed text
+that is not a number, not whole where drones are counted, or out of range is refused with a
+notification in words and the box shows the value in force again, which stays as it was. A
+slider dragged applies at once.
 """
 
 from __future__ import annotations
@@ -41,7 +44,9 @@ import viser
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
+from server.labels import OPTION_WORDS, key_titles, option_word, pretty_unit
 from server.live import LiveSession
+from server.viewer.typed_entry import Refused, TypedEntry, parse_number
 from sim._params import gui_range_of, is_live, title_of, toggle_of, unit_of
 from sim.algorithms import known_algorithms
 from sim.config import Config, ConfigError, apply_overrides, validate_config
@@ -54,64 +59,11 @@ REGISTRY_CHOICES: dict[str, Callable[[], list[str]]] = {
     "swarm.dynamics": known_dynamics,
 }
 
-OPTION_WORDS: dict[str, str] = {
-    # registries
-    "point_mass": "Point mass",
-    "quadcopter": "Quadcopter",
-    "fixed_wing": "Fixed wing",
-    "vasarhelyi": "Vasarhelyi",
-    "olfati_saber": "Olfati-Saber",
-    # navigation modes
-    "migration": "Migration",
-    "goal": "Goal",
-    "self_propulsion": "Self-propulsion",
-    # cylinder layouts
-    "shifted_grid": "Shifted grid (SwarmLab's city)",
-    "grid": "Regular grid",
-    "random_forest": "Random forest",
-    "list": "Listed cylinders",
-    # quirks
-    "anti_alignment": "Anti-alignment (as SwarmLab codes it)",
-    "alignment": "Alignment",
-    "fixed": "Corrected",
-    "swarmlab": "As in SwarmLab",
-    # missions
-    "controller": "Controller test",
-    "path_follower": "Path follower",
-    "path_manager": "Path manager",
-    "path_planner": "Path planner",
-    "fillet": "Lines with fillets",
-    "dubins": "Dubins curves",
-    "straight_rrt": "Straight lines through the city (RRT)",
-    "line": "Line",
-    "orbit": "Orbit",
-    "cylinder": "Cylinders",
-    "box": "Boxes",
-}
-"""Choice values (registry names, ``Literal`` options) in words; others are humanised."""
-
 SNAKE = re.compile(r"\b[a-z][a-z0-9]*(?:_[a-z0-9]+)+\b")
 """A snake_case identifier (what a visible text must not hold)."""
 
 _DOTTED = re.compile(r"\b[a-z][a-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)+\b")
 _QUOTED = re.compile(r"'([A-Za-z0-9_]+)'")
-_UNIT_POWERS = str.maketrans({"2": "²", "3": "³", "4": "⁴", "6": "⁶", "8": "⁸"})
-
-
-def humanise(name: str) -> str:
-    """``"random_forest"`` as ``"Random forest"``."""
-    words = str(name).strip("_").replace("_", " ")
-    return words[:1].upper() + words[1:]
-
-
-def option_word(value: Any) -> str:
-    """A choice value in words (``"point_mass"``: ``"Point mass"``)."""
-    return OPTION_WORDS.get(str(value)) or humanise(str(value))
-
-
-def pretty_unit(unit: str) -> str:
-    """``"m/s^2"`` as ``"m/s²"``."""
-    return re.sub(r"\^(\d)", lambda m: m.group(1).translate(_UNIT_POWERS), unit)
 
 
 def format_number(value: float | None, unit: str = "") -> str:
@@ -148,36 +100,16 @@ class Choices:
 
 
 @cache
-def _key_titles() -> dict[str, str]:
-    """Title of every dotted key of Config and MissionConfig (``"swarm.v_ref"``: ...)."""
-    from sim.mission.config import MissionConfig
-
-    out: dict[str, str] = {}
-
-    def walk(model: type[BaseModel], prefix: str) -> None:
-        for name, info in model.model_fields.items():
-            kind = info.annotation
-            if isinstance(kind, type) and issubclass(kind, BaseModel):
-                walk(kind, f"{prefix}{name}.")
-            else:
-                out.setdefault(f"{prefix}{name}", title_of(model, name))
-
-    walk(Config, "")
-    walk(MissionConfig, "")
-    return out
-
-
-@cache
 def _sections() -> set[str]:
     """The sections of Config and MissionConfig (``"swarm"``, ``"mission"``...)."""
-    return {key.split(".", 1)[0] for key in _key_titles() if "." in key}
+    return {key.split(".", 1)[0] for key in key_titles() if "." in key}
 
 
 @cache
 def _name_titles() -> dict[str, str]:
     """Title of every field name (the first model that has it)."""
     out: dict[str, str] = {}
-    for key, title in _key_titles().items():
+    for key, title in key_titles().items():
         out.setdefault(key.rsplit(".", 1)[-1], title)
     return out
 
@@ -189,8 +121,8 @@ def plain_message(text: str) -> str:
     def key(match: re.Match[str]) -> str:
         name = match.group(0)
         section, last = name.split(".", 1)[0], name.rsplit(".", 1)[-1]
-        if name in _key_titles():
-            return _key_titles()[name]
+        if name in key_titles():
+            return key_titles()[name]
         if section in _sections() and last in _name_titles():
             return _name_titles()[last]
         return name  # not a config key ("e.g", "config.json")
@@ -314,6 +246,14 @@ def _base_type(annotation: Any) -> tuple[Any, bool]:
     return annotation, False
 
 
+def field_hint(description: str, *, live: bool = True) -> str:
+    """A field's description as its tooltip, in words: config keys and identifiers become
+    titles, ``None`` (an optional number off) "off"; "applied by Apply and restart" when it
+    waits for a restart."""
+    text = re.sub(r"\bNone\b", "off", plain_message(description))
+    return text if live else f"{text} · applied by Apply and restart"
+
+
 def field_label(model: type[BaseModel], name: str, *, live: bool = True) -> str:
     """The label of field ``name``: its title and unit, ⟳ when it waits for a restart."""
     title = title_of(model, name)
@@ -332,7 +272,9 @@ class Control:
 
     ``refuse(value, current)`` says in words why a GUI value is out of range (None: in
     range); ``describe(value)`` is a value in words ("6 m/s", "Point mass", "off");
-    ``fit(value)`` sets a slider's ends for the value in force.
+    ``fit(value)`` sets a slider's ends for the value in force. ``box`` is the widget a
+    value can be typed into, and ``parse(text)`` the value a text confirmed there stands for
+    (raising :class:`~server.viewer.typed_entry.Refused`).
     """
 
     key: str
@@ -344,6 +286,8 @@ class Control:
     refuse: Callable[[Any, Any], str | None] = lambda value, current: None
     describe: Callable[[Any], str] = str
     fit: Callable[[Any], None] = lambda value: None
+    box: viser.GuiInputHandle[Any] | None = None
+    parse: Callable[[str], Any] = str
 
 
 def config_value(config: BaseModel, key: str) -> Any:
@@ -368,6 +312,7 @@ class ControlSet:
         self._session = session
         self._notify = notify
         self._lock = threading.RLock()
+        self._typed = TypedEntry(gui)
         self._quiet = False
         self._shown: dict[str, Any] = {}
         """Each control's value as last shown or handled: a control that reads otherwise holds
@@ -410,8 +355,7 @@ class ControlSet:
         live = is_live(model, name)
         label = field_label(model, name, live=live)
         title = title_of(model, name)
-        restart = "" if live else " · applied by Apply and restart"
-        hint = f"{info.description or title} · {key}{restart}"
+        hint = field_hint(info.description or title, live=live)
         value = config_value(self._session.config, key)
         kind, optional = _base_type(info.annotation)
         gui = self._gui
@@ -504,6 +448,9 @@ class ControlSet:
         def describe(v: Any) -> str:
             return format_number(v, unit)
 
+        def parse(text: str) -> Any:
+            return parse_number(text, integer=integer)
+
         if toggle is None:
             self._register(
                 Control(
@@ -516,6 +463,8 @@ class ControlSet:
                     refuse,
                     describe,
                     fit,
+                    number,
+                    parse,
                 )
             )
             return
@@ -532,7 +481,9 @@ class ControlSet:
             show_number(v)
 
         self._register(
-            Control(key, live, read, show, [switch, number], title, refuse, describe, fit)
+            Control(
+                key, live, read, show, [switch, number], title, refuse, describe, fit, number, parse
+            )
         )
 
     def _number_input(
@@ -576,7 +527,9 @@ class ControlSet:
         title: str = "",
         describe: Callable[[Any], str] = str,
     ) -> None:
-        """A widget showing a transformed value of ``key`` (e.g. an orientation for u_ref)."""
+        """A widget showing a transformed value of ``key`` (e.g. an orientation for u_ref);
+        a number typed into a slider's or number input's box is transformed the same way."""
+        typed = isinstance(handle, viser.GuiSliderHandle | viser.GuiNumberHandle)
         self._register(
             Control(
                 key,
@@ -586,6 +539,8 @@ class ControlSet:
                 [handle],
                 title,
                 describe=describe,
+                box=handle if typed else None,
+                parse=lambda text: to_value(parse_number(text, integer=False)),
             )
         )
 
@@ -594,6 +549,10 @@ class ControlSet:
         self._shown[control.key] = control.read()
         for handle in control.handles:
             handle.on_update(lambda event, c=control: self._changed(c, event.client))
+        if control.box is not None:
+            self._typed.hold(
+                control.box, lambda client, text, c=control: self._typed_in(c, client, text)
+            )
 
     # ---------------------------------------------------------------- changes
 
@@ -609,14 +568,39 @@ class ControlSet:
     def _handle_change(self, control: Control, client: viser.ClientHandle | None) -> None:
         """Apply, queue or refuse the value ``control`` reads (called under the lock)."""
         value = control.read()
-        current = self.pending.get(control.key, config_value(self._session.config, control.key))
+        if self._decide(control, value, client):
+            control.fit(value)
+
+    def _typed_in(self, control: Control, client: viser.ClientHandle | None, text: str) -> None:
+        """Apply, queue or refuse a ``text`` confirmed in ``control``'s box; the box then
+        shows the value in force."""
+        with self._lock:
+            try:
+                value = control.parse(text)
+            except Refused as why:
+                stays = f" It stays at {control.describe(self._in_force(control))}."
+                self._refuse(
+                    control, client, f"{control.key}: {why}", f"{control.title}: {why}.{stays}"
+                )
+                return
+            if self._decide(control, value, client):
+                self._display(control, value)
+
+    def _in_force(self, control: Control) -> Any:
+        """The value of ``control``'s key: waiting for a restart, else the session's."""
+        return self.pending.get(control.key, config_value(self._session.config, control.key))
+
+    def _decide(self, control: Control, value: Any, client: viser.ClientHandle | None) -> bool:
+        """Apply, queue or refuse ``value`` for ``control`` (under the lock): False when it
+        was refused, and the control shows the value in force again."""
+        current = self._in_force(control)
         if same_value(value, current):
-            return
+            return True
         refusal = control.refuse(value, current)
         if refusal is not None:
             self._refuse(control, client, f"{control.key}: {value} is out of range", refusal)
             self._display(control, current)
-            return
+            return False
         try:
             if control.live:
                 self._session.set_params({control.key: value})
@@ -627,8 +611,8 @@ class ControlSet:
         except ConfigError as err:
             self._refuse(control, client, str(err), plain_message(str(err)))
             self._display(control, current)
-            return
-        control.fit(value)
+            return False
+        return True
 
     def _refuse(
         self, control: Control, client: viser.ClientHandle | None, error: str, notice: str
