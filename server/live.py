@@ -24,8 +24,9 @@ playing does, as fast as possible. A diverging simulation pauses with the reason
 Two swarms side by side (``compare.algorithm``, see ``sim.compare``): the session then holds
 a second simulation of the same configuration with the other algorithm, built, reset, changed
 and stepped together with the first (one step of each per step), published as
-``LiveState.second`` and ``second_record``. Everything else (status, pacing, the REST API's
-``/api/live`` fields) is the first swarm's.
+``LiveState.second`` (shown in its lane east of the first swarm: :class:`LaneSimulation`)
+and ``second_record`` (its samples, those of the same configuration flown alone).
+Everything else (status, pacing, the REST API's ``/api/live`` fields) is the first swarm's.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from dataclasses import dataclass
 from typing import Any, Generic, TypeVar, cast
 
 from server.compiling import WATCH, EngineCompiling
+from sim.compare import lane_offset, snapshot_in_lane
 from sim.config import Config, ConfigError, apply_overrides, validate_config
 from sim.record import RunRecord
 from sim.simulation import Simulation, SimulationDiverged, Snapshot
@@ -546,11 +548,26 @@ class LiveSession:
         return float(speed)
 
 
-def second_simulation(config: Config) -> Simulation | None:
-    """The simulation of the swarm compared with ``config``'s (``compare.algorithm``), or
-    None when there is none to compare."""
+class LaneSimulation(Simulation):
+    """The second swarm's simulation (``sim.compare``): it flies in its own coordinates, as
+    its configuration flown alone would, and its snapshots show it in its lane, ``east``
+    [m] east of the first swarm (:func:`sim.compare.snapshot_in_lane`)."""
+
+    @property
+    def east(self) -> float:
+        """How far east of the first swarm it is shown [m] (:func:`sim.compare.lane_offset`)."""
+        return lane_offset(self.config.map, self.world)
+
+    def snapshot(self) -> Snapshot:
+        """The current state, shown in the lane (positions and world moved east)."""
+        return snapshot_in_lane(super().snapshot(), self.east)
+
+
+def second_simulation(config: Config) -> LaneSimulation | None:
+    """The simulation of the swarm compared with ``config``'s (``compare.algorithm``), in
+    its lane, or None when there is none to compare."""
     second = config.second_swarm()
-    return None if second is None else Simulation(second)
+    return None if second is None else LaneSimulation(second)
 
 
 def _json_of(simulation: Simulation | None) -> dict[str, Any] | None:

@@ -1,10 +1,12 @@
 """Two swarms side by side (``compare.algorithm``): the paper's comparison of Olfati-Saber and
-Vasarhelyi in one live scene, same start, coloured by algorithm, both metric series plotted."""
+Vasarhelyi in one live scene, same start, each swarm in its own lane, coloured by algorithm,
+both metric series plotted."""
 
 import math
 
 import numpy as np
 import pytest
+import viser
 from fastapi.testclient import TestClient
 
 from server.api import create_app
@@ -12,19 +14,23 @@ from server.live import LiveSession
 from server.settings import Settings
 from server.viewer import Viewer
 from server.viewer.colours import ALGORITHM_COLOURS
+from server.viewer.frames import ned_to_viewer
 from server.viewer.plots import SECOND_PREFIX, SIDE_BY_SIDE
 from server.viewer.sandbox import SandboxLimits, fork_config
+from server.viewer.scene import SceneOptions, SwarmScene
 from server.viewer.source import live_frame
 from server.viewer.viewer import status_text
+from sim.compare import LANE_GAP, east_of, lane_offset
 from sim.config import ConfigError, load_config
 from sim.simulation import Simulation, run_config
+from tests.fake_browsers import FakeClient, FakeHost
 from tests.helpers import wait_for
 
 SMALL = {"swarm.nb_agents": 6}
 
 
-def side_by_side(**overrides):
-    return load_config("lesson_side_by_side", {**SMALL, **overrides})
+def side_by_side(overrides=None):
+    return load_config("lesson_side_by_side", {**SMALL, **(overrides or {})})
 
 
 def test_the_second_swarm_is_the_same_configuration_with_the_other_algorithm():
@@ -63,7 +69,8 @@ def test_the_live_session_steps_both_swarms_as_separate_runs_would():
         sim.step(150)
         alone[name] = sim.state
     assert np.array_equal(state.snapshot.pos, alone["first"].pos)
-    assert np.array_equal(state.second.pos, alone["second"].pos)
+    east = lane_offset(config.map, state.snapshot.world)
+    assert np.array_equal(state.second.pos, east_of(alone["second"].pos, east))  # its lane
     assert state.second.time == state.snapshot.time == pytest.approx(1.5)
     assert state.second_record.config["swarm"]["algorithm"] == "olfati_saber"
     assert len(state.second_record.time) == len(state.record.time) > 0
@@ -171,3 +178,102 @@ def test_the_lesson_shows_the_papers_difference_without_collisions():
     max_a = config.swarm.max_a
     assert np.max(runs["vasarhelyi"].series["accel_max"]) <= max_a + 1e-9
     assert np.mean(runs["olfati_saber"].series["accel_max"]) > 3 * max_a
+
+
+# ------------------------------------------------------------------------------------------
+# Lanes: the second swarm flies its own copy of the world, shown east of the first
+
+
+def test_the_second_lane_stands_east_of_the_first_world_with_a_gap():
+    config = load_config("lesson_side_by_side")
+    world = Simulation(config).world
+    east = lane_offset(config.map, world)
+    assert east == config.map.width + LANE_GAP == 650.0
+    cylinders = world.cylinders
+    first_east_edge = np.max(cylinders[:, 1] + cylinders[:, 2])
+    second_west_edge = np.min(cylinders[:, 1] - cylinders[:, 2]) + east
+    assert second_west_edge - first_east_edge >= LANE_GAP  # the two forests do not overlap
+    # obstacles beyond the map square widen the lane
+    wide = load_config(
+        None,
+        {
+            "map.generator": "list",
+            "map.cylinders": [[50.0, -100.0, 5.0], [50.0, 400.0, 10.0]],
+            "map.width": 300.0,
+        },
+    )
+    assert lane_offset(wide.map, Simulation(wide).world) == 410.0 + 105.0 + LANE_GAP
+
+
+def test_the_second_swarm_flies_as_its_configuration_alone_bit_for_bit():
+    """Translation invariance kept exactly: the second swarm's series, totals and trajectory
+    are those of the same configuration (the other algorithm) flown alone; only its snapshot
+    (positions, world) is shown in the lane, moved east by the lane offset."""
+    config = side_by_side({"sim.end_time": 20.0, "swarm.nb_agents": 10})
+    session = LiveSession(config, speed=math.inf, playing=False)
+    session.step(config.sim.n_steps)
+    state = session.state()
+    alone = Simulation(config.second_swarm())
+    record = alone.run()
+    assert state.second_record.series.keys() == record.series.keys()
+    for name, values in record.series.items():
+        assert np.array_equal(state.second_record.series[name], values, equal_nan=True), name
+    assert state.second_record.totals == record.totals
+    assert np.array_equal(state.second_record.pos, record.pos)
+    east = lane_offset(config.map, alone.world)
+    np.testing.assert_array_equal(state.second.pos, east_of(alone.state.pos, east))
+    np.testing.assert_array_equal(state.second.vel, alone.state.vel)
+    lane = state.second.world
+    np.testing.assert_array_equal(lane.cylinders[:, 1], alone.world.cylinders[:, 1] + east)
+    np.testing.assert_array_equal(lane.cylinders[:, [0, 2]], alone.world.cylinders[:, [0, 2]])
+    assert state.second.metrics == alone.snapshot().metrics
+
+
+def test_a_frame_of_two_lanes_keeps_the_swarms_apart():
+    session = LiveSession(side_by_side(), speed=math.inf, playing=False)
+    session.step(300)
+    state = session.state()
+    frame = live_frame(state.snapshot, state.generation, state.second)
+    n = frame.first_swarm_size
+    first, second = frame.pos[:n, 1], frame.pos[n:, 1]  # east
+    assert second.min() - first.max() > 500.0
+
+
+@pytest.fixture
+def viser_server():
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield server
+    server.stop()
+
+
+def test_the_follow_camera_shows_both_lanes_apart_and_inside_the_frame(viser_server):
+    """Over the first 90 s of the lesson (25 drones each), in a 1280 x 800 browser: each
+    swarm's projected bounding box lies inside the frame (left of the control panel, within
+    the margin), the two boxes never overlap, and the two labels stand apart."""
+    config = load_config("lesson_side_by_side")
+    session = LiveSession(config, speed=math.inf, playing=False)
+    browser = FakeClient(1, 1280, 800)
+    scene = SwarmScene(FakeHost(viser_server, browser))
+    options = SceneOptions(trails=False)
+    state = session.state()
+    scene.build(live_frame(state.snapshot, state.generation, state.second))
+    x0, half_x, half_y = browser.camera.window()
+    gaps = []
+    for k in range(1, 90 * 10 + 1):  # 10 frames a simulated second, wall clock = sim clock
+        session.step(10)
+        state = session.state()
+        frame = live_frame(state.snapshot, state.generation, state.second)
+        scene.update(frame, options, wall_time=k / 10)
+        scene.follow(frame)
+        xy = browser.camera.project(ned_to_viewer(frame.pos))
+        n = frame.first_swarm_size
+        boxes = [(xy[:n].min(axis=0), xy[:n].max(axis=0)), (xy[n:].min(axis=0), xy[n:].max(axis=0))]
+        for low, high in boxes:
+            assert low[0] >= x0 - half_x - 1e-6 and high[0] <= x0 + half_x + 1e-6, k
+            assert low[1] >= -half_y - 1e-6 and high[1] <= half_y + 1e-6, k
+        (low1, high1), (low2, high2) = boxes
+        gap = max(low2[0] - high1[0], low1[0] - high2[0], low2[1] - high1[1], low1[1] - high2[1])
+        gaps.append(gap)
+        labels = browser.camera.project(np.array([lbl.position for lbl in scene.swarm_labels]))
+        assert np.abs(labels[0] - labels[1]).max() > 0.3, k  # about 190 px or more apart
+    assert min(gaps) > 0.0  # the boxes never overlap

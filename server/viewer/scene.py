@@ -35,6 +35,7 @@ from server.viewer.frames import heading_quaternions, ned_quaternion_to_viewer, 
 from server.viewer.rates import PRESENTER, StreamRates
 from server.viewer.source import Frame
 from server.viewer.trails import TrailBuffer
+from sim.compare import east_of, lane_offset, world_in_lane
 from sim.config import Config
 from sim.course import Loop, course_direction, course_loop
 from sim.world import World
@@ -539,6 +540,20 @@ def migration_direction(
     return np.asarray(config.swarm.u_ref, dtype=np.float64)
 
 
+def lanes_of(frame: Frame) -> tuple[float, ...]:
+    """How far east [m] each swarm's lane stands: (0,) for one swarm; with two side by side
+    (``sim.compare``) the second's copy of the world stands :func:`~sim.compare.lane_offset`
+    east of the first's."""
+    if frame.groups is None:
+        return (0.0,)
+    return (0.0, lane_offset(frame.config.map, frame.world))
+
+
+def _lane_suffix(lane: int) -> str:
+    """The scene-node suffix of a lane's ground, obstacles and course ("" for the first)."""
+    return "" if lane == 0 else f"_lane{lane}"
+
+
 class SwarmScene:
     """The scene of one run on ``server``; ``build`` for a new run, ``update`` every frame.
 
@@ -568,6 +583,7 @@ class SwarmScene:
         self._last_trail_send = 0.0
         self._rigid = False
         self._course: Loop | None = None
+        self._lanes: tuple[float, ...] = (0.0,)
         self._follow_paused = False
         self._wall_time: float | None = None
         self.camera = FollowCamera(server, rates.camera_period)
@@ -582,6 +598,11 @@ class SwarmScene:
     def ghosts(self) -> viser.PointCloudHandle | None:
         """The selected drone's view with realism on (None before the first build)."""
         return self._ghosts
+
+    @property
+    def swarm_labels(self) -> list[viser.LabelHandle]:
+        """Each swarm's label (two swarms side by side; none for one swarm)."""
+        return self._swarm_labels
 
     # ---------------------------------------------------------------- building
 
@@ -599,8 +620,11 @@ class SwarmScene:
             self._palette = group_colours(frame.groups, frame.group_names)
         self.n_agents = len(frame.pos)
         self._trails.clear()
-        self._add_ground(frame, world)
-        self._add_obstacles(world)
+        self._lanes = lanes_of(frame)
+        for k, east in enumerate(self._lanes):
+            lane_world = world if k == 0 else world_in_lane(world, east)
+            self._add_ground(frame, lane_world, east, k)
+            self._add_obstacles(lane_world, k)
         self._add_course(frame.config)
         self._rigid = frame.attitude is not None
         vertices, faces = meshes.quadcopter() if self._rigid else meshes.dart()
@@ -656,14 +680,14 @@ class SwarmScene:
         camera = self._server.initial_camera
         heading = vel[:, :2].mean(axis=0) if len(vel) else np.zeros(2)
         if float(np.hypot(*heading)) < 0.2:
-            heading = ned_to_viewer(migration_direction(frame.config, frame.pos, self._course))
+            heading = ned_to_viewer(self._migration(frame)[0])
         position, look_at = follow_pose(pos, heading, fov=camera.fov, aspect=FALLBACK_ASPECT)
         camera.look_at = tuple(look_at)
         camera.position = tuple(position)
         camera.up = (0.0, 0.0, 1.0)
 
     def _add_course(self, config: Config) -> None:
-        """The endless course's loop (``sim.course``), drawn on the ground."""
+        """The endless course's loop (``sim.course``), drawn on the ground of every lane."""
         self._course = None
         if not (config.course.enabled and config.swarm.mode == "migration"):
             return
@@ -671,46 +695,63 @@ class SwarmScene:
         line = self._course.polyline(5.0)
         ground = np.stack([line[:, 1], line[:, 0], np.full(len(line), 0.3)], axis=1)
         segments = np.stack([ground[:-1], ground[1:]], axis=1)
-        self._server.scene.add_line_segments(
-            self._root + "/course", segments, COURSE_COLOUR, thickness=2.0, thickness_units="screen"
-        )
+        for k, east in enumerate(self._lanes):
+            self._server.scene.add_line_segments(
+                self._root + "/course" + _lane_suffix(k),
+                segments + np.array([east, 0.0, 0.0]),
+                COURSE_COLOUR,
+                thickness=2.0,
+                thickness_units="screen",
+            )
 
-    def _add_ground(self, frame: Frame, world: World) -> None:
+    def _migration(self, frame: Frame) -> list[FloatArray]:
+        """The migration direction (NED) each swarm's law reads, the first swarm's first (the
+        second swarm's law reads it where it flies, west of its lane)."""
+        if frame.groups is None:
+            return [migration_direction(frame.config, frame.pos, self._course)]
+        return [
+            migration_direction(
+                frame.config, east_of(frame.pos[frame.groups == k], -east), self._course
+            )
+            for k, east in enumerate(self._lanes)
+        ]
+
+    def _add_ground(self, frame: Frame, world: World, east: float = 0.0, lane: int = 0) -> None:
+        """The ground grid (and arena) of one lane: ``world`` already moved ``east`` [m]."""
         cfg = frame.config.map
         if len(world.cylinders) or frame.config.course.enabled:  # the course loops in the map
-            low = np.array(cfg.bl_corner)
+            low = np.array(cfg.bl_corner) + [0.0, east]
             size = cfg.width
             centre_ne = low + size / 2
         else:
-            ne = frame.pos[:, :2]
+            ne = frame.pos[:, :2] if frame.groups is None else frame.pos[frame.groups == lane, :2]
             centre_ne = ne.mean(axis=0)
             size = max(float(np.ptp(ne, axis=0).max()) * 4, 200.0)
         if world.arena is not None:
             size = max(size, float(np.ptp(world.arena[:2], axis=1).max()))
-        add_ground(self._server, centre_ne, size, self._root + "/ground")
+        add_ground(self._server, centre_ne, size, self._root + "/ground" + _lane_suffix(lane))
         if world.arena is not None:
             low, high = world.arena[:, 0], world.arena[:, 1]
             centre = ned_to_viewer((low + high) / 2)
             dims = np.abs(ned_to_viewer(high - low))
             self._server.scene.add_box(
-                self._root + "/arena",
+                self._root + "/arena" + _lane_suffix(lane),
                 color=(80, 130, 200),
                 dimensions=tuple(dims),
                 wireframe=True,
                 position=tuple(centre),
             )
 
-    def _add_obstacles(self, world: World) -> None:
+    def _add_obstacles(self, world: World, lane: int = 0) -> None:
         scene = self._server.scene
+        node = self._root + "/obstacles" + _lane_suffix(lane)
         if len(world.cylinders):
-            add_buildings(
-                scene, self._root + "/obstacles/cylinders", world.cylinders, world.cylinder_heights
-            )
+            add_buildings(scene, node + "/cylinders", world.cylinders, world.cylinder_heights)
         if len(world.spheres):
             sph = world.spheres
             vertices, faces = meshes.unit_sphere()
             scene.add_batched_meshes_simple(
-                self._root + "/obstacles/spheres",
+                node + "/spheres",
                 vertices,
                 faces,
                 batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(sph), 1)),
@@ -806,24 +847,21 @@ class SwarmScene:
             self._links.visible = True
 
     def _update_arrow(self, frame: Frame, pos: FloatArray, options: SceneOptions) -> None:
+        """The migration arrow (or the way to the goal) above each swarm's centroid."""
         swarm = frame.config.swarm
-        centre = pos.mean(axis=0)
-        if swarm.mode == "migration":
-            direction = ned_to_viewer(migration_direction(frame.config, frame.pos, self._course))
-        elif swarm.mode == "goal" and swarm.x_goal is not None:
-            direction = ned_to_viewer(swarm.x_goal) - centre
-        else:
-            direction = np.zeros(3)
-        norm = float(np.linalg.norm(direction))
-        visible = options.migration and norm > 1e-9
-        if not visible:
+        length = max(swarm.d_ref, 10.0)
+        lift = np.array([0.0, 0.0, 2.0 * options.marker_size])
+        arrows = []
+        for centre, direction in self._headings(frame, pos):
+            norm = float(np.linalg.norm(direction))
+            if norm > 1e-9:
+                arrows.append([centre + lift, centre + lift + direction / norm * length])
+        if not (options.migration and arrows):
             if self._arrow is not None:
                 self._arrow.visible = False
             return
-        length = max(swarm.d_ref, 10.0)
-        start = centre + np.array([0.0, 0.0, 2.0 * options.marker_size])
-        points = np.stack([start, start + direction / norm * length])[None]
-        if self._arrow is None:
+        points = np.array(arrows)
+        if self._arrow is None or len(self._arrow.points) != len(points):
             self._arrow = self._server.scene.add_arrows(
                 self._root + "/migration",
                 points,
@@ -835,6 +873,25 @@ class SwarmScene:
         else:
             self._arrow.points = points
             self._arrow.visible = True
+
+    def _headings(self, frame: Frame, pos: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
+        """(centroid, direction of the law's migration or goal) of each swarm, viewer frame."""
+        swarm = frame.config.swarm
+        lanes = range(len(self._lanes))
+        groups = [slice(None)] if frame.groups is None else [frame.groups == k for k in lanes]
+        headings = []
+        for members, east, direction in zip(
+            groups, self._lanes, self._migration(frame), strict=True
+        ):
+            centre = pos[members].mean(axis=0)
+            if swarm.mode == "goal" and swarm.x_goal is not None:
+                direction = ned_to_viewer(east_of(np.asarray(swarm.x_goal), east)) - centre
+            elif swarm.mode == "migration":
+                direction = ned_to_viewer(direction)
+            else:
+                direction = np.zeros(3)
+            headings.append((centre, direction))
+        return headings
 
     def _update_selected(
         self, pos: FloatArray, speed: FloatArray, frame: Frame, options: SceneOptions
@@ -886,7 +943,7 @@ class SwarmScene:
             self.camera.release()
         at_rest = None
         if self.camera.heading is None:
-            at_rest = ned_to_viewer(migration_direction(frame.config, frame.pos, self._course))
+            at_rest = ned_to_viewer(self._migration(frame)[0])
         self.camera.update(
             ned_to_viewer(frame.pos),
             ned_to_viewer(frame.vel),
