@@ -5,8 +5,13 @@ Only the frame loop's thread writes to these handles (one writer). Positions arr
 are converted here, once, with ``frames.ned_to_viewer``.
 
 "Follow the swarm" (:class:`FollowCamera`, on by default) frames the whole swarm in each
-browser from behind and above, smoothly; a browser whose user moves the camera keeps it until
-Follow is ticked again. The framing itself is a pure function (:func:`follow_pose`).
+browser from behind and above, smoothly, swinging round the swarm or looking down more
+steeply where a trunk would stand between the camera and the swarm (:func:`sight_blocked`,
+:func:`clear_view`); a browser whose user moves the camera keeps it until Follow is ticked
+again. The framing itself is a pure function (:func:`follow_pose`).
+
+Two swarms side by side (``sim.compare``) stand in two lanes: the scene draws the second
+swarm's copy of the ground, obstacles and course :func:`~sim.compare.lane_offset` east.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import collections
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -63,6 +69,36 @@ FOLLOW_HEADING_TAU = 4.0
 FOLLOW_ZOOM_IN_TAU = 3.0
 """Time constant [s of wall time] of zooming in as the swarm contracts (zooming out is
 immediate, so that no drone ever leaves the view)."""
+FOLLOW_MAX_PITCH = math.radians(80.0)
+"""Steepest the following camera looks down [rad] to see past the trunks (nearly from above,
+where the tree tops hide nothing)."""
+FOLLOW_PITCH_STEP = math.radians(4.0)
+"""Steps [rad] in which steeper views are tried for a clear line of sight."""
+FOLLOW_MAX_YAW = math.radians(40.0)
+"""Farthest the following camera swings round the swarm [rad], either way from behind it, to
+see past the trunks."""
+FOLLOW_YAW_STEP = math.radians(10.0)
+"""Steps [rad] in which views swung round the swarm are tried for a clear line of sight."""
+FOLLOW_PITCH_RATE = math.radians(20.0)
+"""Fastest the camera rises toward a clear view [rad per s of wall time]."""
+FOLLOW_YAW_RATE = math.radians(15.0)
+"""Fastest the camera swings round the swarm toward a clear view [rad per s of wall time]."""
+FOLLOW_PITCH_TAU = 3.0
+"""Time constant [s of wall time] of the camera coming back down toward FOLLOW_PITCH once the
+lower views are clear."""
+FOLLOW_VIEW_TAU = 0.5
+"""Time constant [s of wall time] with which the camera closes the last of the gap to the view
+it heads for (below the largest rates)."""
+FOLLOW_VIEW_EASE = 0.3
+"""Time constant [s of wall time] with which the camera's swing and rise take up a new rate, so
+that it starts and stops turning smoothly."""
+FOLLOW_SIGHT_CLEARANCE = 4.0
+"""How far [m] a line of sight is kept from a trunk's bark and above its top, so that the
+camera starts rising before the trunk itself gets in the way."""
+FOLLOW_AMONG_SHARE = 0.5
+"""Share of the radius within which a trunk stands among the drones (:func:`sights_of`) that
+the camera leaves out when choosing its view, so that it moves clear of a trunk the swarm
+leaves behind before the trunk counts as standing in front of it."""
 FOLLOW_ECHO_TOLERANCE = 0.05
 """Largest gap [m] between a browser's reported camera position and one the server sent for it
 to be taken as the echo of the server's own move (beyond: the user moved the camera)."""
@@ -316,6 +352,155 @@ def project(
     return xy
 
 
+def sight_blocked(
+    eye: npt.ArrayLike,
+    targets: npt.ArrayLike,
+    trunks: FloatArray,
+    *,
+    clearance: float = 0.0,
+) -> bool:
+    """Whether a trunk stands between ``eye`` and any of ``targets``, viewer frame.
+
+    ``targets`` (K, 4): rows (x, y, z, among) [m]: a point no trunk may hide (a swarm's
+    centroid) and the radius round it within which a trunk stands among the drones rather
+    than in front of them (:func:`sights_of`); such trunks, and one the point is inside (a
+    swarm split round it), are not counted. ``trunks`` (M, 4): rows (x east, y north, radius,
+    height) [m] of vertical cylinders standing on the ground. Each is widened by
+    ``clearance`` [m] and raised by as much, but never so far that it swallows the target (it
+    then stops 1 m short of it).
+    """
+    a = np.asarray(eye, dtype=np.float64)
+    for row in np.asarray(targets, dtype=np.float64).reshape(-1, 4):
+        if _segment_hits(a, row[:3], row[3], trunks, clearance):
+            return True
+    return False
+
+
+def _segment_hits(
+    a: FloatArray, b: FloatArray, among: float, trunks: FloatArray, clearance: float
+) -> bool:
+    """Whether the segment from ``a`` to ``b`` passes through a (widened) trunk farther than
+    ``among`` [m] from ``b``: the part of it within the trunk's radius (a quadratic in the
+    segment's parameter s in [0, 1]) and the part below its top overlap."""
+    if not len(trunks):
+        return False
+    centre, bark, height = trunks[:, :2], trunks[:, 2], trunks[:, 3] + clearance
+    to_target = np.hypot(*(b[:2] - centre).T)
+    radius = np.minimum(bark + clearance, np.maximum(to_target - 1.0, bark))
+    d = b[:2] - a[:2]
+    f = a[:2] - centre
+    qa = float(d @ d)
+    qc = np.einsum("ij,ij->i", f, f) - radius**2
+    if qa < 1e-12:  # a vertical line of sight
+        low, high = np.where(qc <= 0.0, 0.0, 1.0), np.where(qc <= 0.0, 1.0, 0.0)
+    else:
+        qb = 2.0 * (f @ d)
+        root = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
+        inside = qb * qb - 4.0 * qa * qc >= 0.0
+        low = np.where(inside, np.maximum((-qb - root) / (2.0 * qa), 0.0), 1.0)
+        high = np.where(inside, np.minimum((-qb + root) / (2.0 * qa), 1.0), 0.0)
+    rise = b[2] - a[2]
+    if abs(rise) < 1e-12:
+        below = a[2] <= height
+        low, high = np.where(below, low, 1.0), np.where(below, high, 0.0)
+    else:
+        top = (height - a[2]) / rise  # s at which the line crosses the trunk's top
+        if rise < 0.0:
+            low = np.maximum(low, top)
+        else:
+            high = np.minimum(high, top)
+    counted = to_target > np.maximum(bark, among)
+    return bool(np.any(counted & (low <= high)))
+
+
+View = tuple[float, float]
+"""A following camera's (yaw, pitch) [rad]: how far it has swung round the swarm from behind it
+(positive: anticlockwise seen from above) and how far below the horizon it looks."""
+
+
+def clear_view(
+    current: View, clear: Callable[[float, float], bool], aim: View | None = None
+) -> View:
+    """The view the following camera heads for from ``current``, with ``clear(yaw, pitch)``
+    telling whether a view has a clear line of sight to the swarm.
+
+    Views are tried in steps of :data:`FOLLOW_YAW_STEP` up to :data:`FOLLOW_MAX_YAW` either way
+    and of :data:`FOLLOW_PITCH_STEP` from :data:`FOLLOW_PITCH` up to :data:`FOLLOW_MAX_PITCH`.
+    ``aim`` (the view it was heading for) while that is clear and not reached; else, when
+    ``current`` is clear, one step back toward the view from behind at :data:`FOLLOW_PITCH`
+    (lower first, then less swung) if that step is clear; else the clear view nearest
+    ``current`` (steeper before lower, at equal steps); else the steepest from behind.
+    """
+    yaw, pitch = current
+    if aim is not None and not _reached(current, aim) and clear(*aim):
+        return aim
+    if clear(yaw, pitch):
+        return _settle(current, clear)
+    yaws = FOLLOW_YAW_STEP * np.arange(
+        -_steps(FOLLOW_MAX_YAW, FOLLOW_YAW_STEP), _steps(FOLLOW_MAX_YAW, FOLLOW_YAW_STEP) + 1
+    )
+    pitches = FOLLOW_PITCH + FOLLOW_PITCH_STEP * np.arange(
+        _steps(FOLLOW_MAX_PITCH - FOLLOW_PITCH, FOLLOW_PITCH_STEP) + 1
+    )
+    views = [(float(y), float(p)) for y in yaws for p in pitches]
+
+    def cost(view: View) -> tuple[float, float]:
+        steps = abs(view[0] - yaw) / FOLLOW_YAW_STEP + abs(view[1] - pitch) / FOLLOW_PITCH_STEP
+        return (round(steps, 6), -view[1])
+
+    return next((v for v in sorted(views, key=cost) if clear(*v)), (0.0, FOLLOW_MAX_PITCH))
+
+
+def _settle(current: View, clear: Callable[[float, float], bool]) -> View:
+    """One step from the clear ``current`` back toward the view from behind at
+    :data:`FOLLOW_PITCH`: lower if that is clear, else less swung if that is; else stay."""
+    yaw, pitch = current
+    if pitch > FOLLOW_PITCH + 1e-9:
+        lower = max(pitch - FOLLOW_PITCH_STEP, FOLLOW_PITCH)
+        if clear(yaw, lower):
+            return (yaw, lower)
+    if abs(yaw) > 1e-9:
+        back = yaw - math.copysign(min(FOLLOW_YAW_STEP, abs(yaw)), yaw)
+        if clear(back, pitch):
+            return (back, pitch)
+    return current
+
+
+def _reached(current: View, aim: View) -> bool:
+    return abs(current[0] - aim[0]) < math.radians(0.5) and abs(current[1] - aim[1]) < math.radians(
+        0.5
+    )
+
+
+def _steps(span: float, step: float) -> int:
+    return round(span / step)
+
+
+def ease_view(current: View, rate: View, aim: View, dt: float) -> tuple[View, View]:
+    """(view, rate) of a camera at ``current`` turning at ``rate`` [rad/s], ``dt`` [s] on,
+    heading for ``aim``: it wants to close the gap with time constant :data:`FOLLOW_VIEW_TAU`,
+    swinging at most at :data:`FOLLOW_YAW_RATE` and rising at most at
+    :data:`FOLLOW_PITCH_RATE` (coming down with :data:`FOLLOW_PITCH_TAU`), and its rate takes
+    that wish with time constant :data:`FOLLOW_VIEW_EASE`, so that it starts and stops
+    smoothly."""
+    dt = max(dt, 0.0)
+    swing = float(
+        np.clip((aim[0] - current[0]) / FOLLOW_VIEW_TAU, -FOLLOW_YAW_RATE, FOLLOW_YAW_RATE)
+    )
+    gap = aim[1] - current[1]
+    rise = min(gap / FOLLOW_VIEW_TAU, FOLLOW_PITCH_RATE) if gap > 0 else gap / FOLLOW_PITCH_TAU
+    blend = 1.0 - math.exp(-dt / FOLLOW_VIEW_EASE)
+    new_rate = (rate[0] + blend * (swing - rate[0]), rate[1] + blend * (rise - rate[1]))
+    return (current[0] + new_rate[0] * dt, current[1] + new_rate[1] * dt), new_rate
+
+
+def turned(heading: FloatArray, yaw: float) -> FloatArray:
+    """The horizontal ``heading`` (2,) turned by ``yaw`` [rad] anticlockwise seen from above
+    (the camera, behind it, swings the other way round the swarm)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([c * heading[0] - s * heading[1], s * heading[0] + c * heading[1]])
+
+
 def smooth_heading(
     previous: FloatArray | None,
     velocities: FloatArray,
@@ -359,6 +544,9 @@ class _BrowserCamera:
         self.armed = False
         self.taken = False
         self.distance: float | None = None
+        self.view: View = (0.0, FOLLOW_PITCH)
+        self.rate: View = (0.0, 0.0)
+        self.aim: View | None = None
 
     def record(self, position: FloatArray) -> None:
         with self.lock:
@@ -392,6 +580,12 @@ class FollowCamera:
     :data:`FOLLOW_ZOOM_IN_TAU`) when it contracts; the camera looks at the centroid, which a
     flock moves smoothly. Every drone stays inside each browser's viewport.
 
+    Trunks (:meth:`set_trunks`): the camera looks down :data:`FOLLOW_PITCH` while nothing
+    stands between it and the swarm's centroid (each swarm's, with two side by side); when a
+    trunk (kept :data:`FOLLOW_SIGHT_CLEARANCE` away) would, it rises, at most at
+    :data:`FOLLOW_PITCH_RATE`, to the first steeper view that clears (:func:`clear_pitch`),
+    and comes back down, eased, once the lower views are clear again.
+
     Take-over: viser reports each browser's camera (``client.camera.on_update``). A reported
     position that is none of the recent ones the server sent (within
     :data:`FOLLOW_ECHO_TOLERANCE`) means the user moved the camera: that browser is left alone
@@ -410,6 +604,7 @@ class FollowCamera:
         self._lock = threading.Lock()
         self.heading: FloatArray | None = None
         self._last_wall: float | None = None
+        self._trunks = np.zeros((0, 4))
         self.elsewhere: set[int] = set()
         """Browsers (client ids) that look at another scene (a student's own swarm): left
         alone, and followed again after :meth:`release`."""
@@ -418,6 +613,11 @@ class FollowCamera:
     def last_move(self) -> float:
         """Wall time [s] the cameras were last moved (-inf: never)."""
         return self._last_move
+
+    def set_trunks(self, trunks: FloatArray) -> None:
+        """The trunks that must not stand between a camera and the swarm: (M, 4) rows (x east,
+        y north, radius, height) [m], viewer frame (:func:`trunks_of`)."""
+        self._trunks = np.asarray(trunks, dtype=np.float64).reshape(-1, 4)
 
     def reset(self) -> None:
         """A new run: forget the heading; browsers keep their take-over state but re-arm."""
@@ -430,6 +630,7 @@ class FollowCamera:
                 browser.sent.clear()
             browser.armed = False
             browser.distance = None
+            browser.view, browser.rate, browser.aim = (0.0, FOLLOW_PITCH), (0.0, 0.0), None
 
     def release(self, client_id: int | None = None) -> None:
         """Give the camera back to the follow: one browser's, or every browser's."""
@@ -466,10 +667,12 @@ class FollowCamera:
         wall_time: float | None = None,
         *,
         at_rest: npt.ArrayLike = (0.0, 1.0),
+        sights: npt.ArrayLike | None = None,
     ) -> None:
         """Move every following browser's camera for drones at ``pos`` with velocities ``vel``
         ((N, 3), viewer frame) at ``wall_time`` [s] (default: now); ``at_rest``: the heading
-        to start from while the swarm is at rest (viewer frame)."""
+        to start from while the swarm is at rest (viewer frame); ``sights`` (K, 4): what no
+        trunk may hide (:func:`sights_of`; default: the drones' centroid)."""
         now = time.perf_counter() if wall_time is None else wall_time
         dt = 0.0 if self._last_wall is None else max(now - self._last_wall, 0.0)
         self._last_wall = now
@@ -478,38 +681,80 @@ class FollowCamera:
             return
         dt = now - self._last_move if math.isfinite(self._last_move) else dt
         self._last_move = now
-        forward = view_forward(self.heading)
-        target = pos.mean(axis=0)
+        targets = sights_of(pos) if sights is None else np.asarray(sights, np.float64)
         clients = self._server.get_clients()
         with self._lock:
             for gone in set(self._browsers) - set(clients):
                 del self._browsers[gone]
-        ease = 1.0 - math.exp(-dt / FOLLOW_ZOOM_IN_TAU)
         for client in clients.values():
             if client.client_id in self.elsewhere:
                 continue
             browser = self._browser(client)
             if browser.taken:
                 continue
-            camera = client.camera
-            fov, aspect, reserve = _field_of_view(camera)
-            fit = fit_distance(pos, target, forward, fov=fov, aspect=aspect, reserve_right=reserve)
-            fit = max(fit, FOLLOW_MIN_DISTANCE)
-            if browser.distance is None or fit >= browser.distance:
-                browser.distance = fit
-            else:
-                browser.distance += ease * (fit - browser.distance)
-            position, look_at = follow_pose(
+            self._move(client.camera, browser, pos, targets, dt)
+
+    def _move(
+        self,
+        camera: viser.CameraHandle,
+        browser: _BrowserCamera,
+        pos: FloatArray,
+        targets: FloatArray,
+        dt: float,
+    ) -> None:
+        """Frame ``pos`` in one browser's ``camera``, clear of the trunks toward ``targets``,
+        ``dt`` [s] after its last move."""
+        assert self.heading is not None
+        fov, aspect, reserve = _field_of_view(camera)
+        target = pos.mean(axis=0)
+        planned = targets * [1.0, 1.0, 1.0, FOLLOW_AMONG_SHARE]  # trunks count a little early
+
+        def fit(view: View) -> float:
+            forward = view_forward(turned(self.heading, view[0]), view[1])
+            need = fit_distance(pos, target, forward, fov=fov, aspect=aspect, reserve_right=reserve)
+            return max(need, FOLLOW_MIN_DISTANCE)
+
+        def pose(view: View, distance: float) -> tuple[FloatArray, FloatArray]:
+            return follow_pose(
                 pos,
-                self.heading,
+                turned(self.heading, view[0]),
                 fov=fov,
                 aspect=aspect,
+                pitch=view[1],
                 reserve_right=reserve,
-                distance=browser.distance,
+                distance=distance,
             )
-            browser.record(position)
-            camera.position = tuple(position)  # moves look_at along: set it after
-            camera.look_at = tuple(look_at)
+
+        def clear(yaw: float, pitch: float) -> bool:
+            need = fit((yaw, pitch))
+            eye, _ = pose((yaw, pitch), max(need, browser.distance or need))
+            return not sight_blocked(eye, planned, self._trunks, clearance=FOLLOW_SIGHT_CLEARANCE)
+
+        if len(self._trunks):
+            browser.aim = clear_view(browser.view, clear, browser.aim)
+            if browser.distance is None:  # the first framing jumps there anyway
+                browser.view = browser.aim
+            browser.view, browser.rate = ease_view(browser.view, browser.rate, browser.aim, dt)
+        need = fit(browser.view)
+        if browser.distance is None or need >= browser.distance:
+            browser.distance = need
+        else:
+            browser.distance += (1.0 - math.exp(-dt / FOLLOW_ZOOM_IN_TAU)) * (
+                need - browser.distance
+            )
+        position, look_at = pose(browser.view, browser.distance)
+        browser.record(position)
+        camera.position = tuple(position)  # moves look_at along: set it after
+        camera.look_at = tuple(look_at)
+
+
+def trunks_of(world: World) -> FloatArray:
+    """(M, 4) rows (x east, y north, radius, drawn height) [m] of ``world``'s cylinders in the
+    viewer's frame, for :meth:`FollowCamera.set_trunks`."""
+    cylinders = world.cylinders
+    return np.column_stack(
+        [cylinders[:, 1], cylinders[:, 0], cylinders[:, 2], world.cylinder_heights]
+    ).reshape(-1, 4)
 
 
 def _field_of_view(camera: viser.CameraHandle) -> tuple[float, float, float]:
@@ -547,6 +792,20 @@ def lanes_of(frame: Frame) -> tuple[float, ...]:
     if frame.groups is None:
         return (0.0,)
     return (0.0, lane_offset(frame.config.map, frame.world))
+
+
+def sights_of(pos: FloatArray, groups: npt.NDArray[np.int64] | None = None) -> FloatArray:
+    """(K, 4) rows (x, y, z, among) of each swarm among ``pos`` (N, 3, viewer frame; one
+    swarm, or one per group): its centroid, which no trunk may hide from the camera, and the
+    mean horizontal distance [m] of its drones from it, within which a trunk stands among
+    the drones (:func:`sight_blocked`)."""
+    members = [pos] if groups is None else [pos[groups == k] for k in np.unique(groups)]
+    rows = []
+    for swarm in members:
+        centre = swarm.mean(axis=0)
+        among = float(np.hypot(*(swarm[:, :2] - centre[:2]).T).mean())
+        rows.append([*centre, among])
+    return np.array(rows)
 
 
 def _lane_suffix(lane: int) -> str:
@@ -621,10 +880,13 @@ class SwarmScene:
         self.n_agents = len(frame.pos)
         self._trails.clear()
         self._lanes = lanes_of(frame)
+        trunks = []
         for k, east in enumerate(self._lanes):
             lane_world = world if k == 0 else world_in_lane(world, east)
             self._add_ground(frame, lane_world, east, k)
             self._add_obstacles(lane_world, k)
+            trunks.append(trunks_of(lane_world))
+        self.camera.set_trunks(np.vstack(trunks))
         self._add_course(frame.config)
         self._rigid = frame.attitude is not None
         vertices, faces = meshes.quadcopter() if self._rigid else meshes.dart()
@@ -944,11 +1206,13 @@ class SwarmScene:
         at_rest = None
         if self.camera.heading is None:
             at_rest = ned_to_viewer(self._migration(frame)[0])
+        pos = ned_to_viewer(frame.pos)
         self.camera.update(
-            ned_to_viewer(frame.pos),
+            pos,
             ned_to_viewer(frame.vel),
             self._wall_time,
             at_rest=(0.0, 1.0) if at_rest is None else at_rest,
+            sights=sights_of(pos, frame.groups),
         )
 
     def release_camera(self, client_id: int | None = None) -> None:
