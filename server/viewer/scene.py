@@ -580,11 +580,12 @@ class FollowCamera:
     :data:`FOLLOW_ZOOM_IN_TAU`) when it contracts; the camera looks at the centroid, which a
     flock moves smoothly. Every drone stays inside each browser's viewport.
 
-    Trunks (:meth:`set_trunks`): the camera looks down :data:`FOLLOW_PITCH` while nothing
-    stands between it and the swarm's centroid (each swarm's, with two side by side); when a
-    trunk (kept :data:`FOLLOW_SIGHT_CLEARANCE` away) would, it rises, at most at
-    :data:`FOLLOW_PITCH_RATE`, to the first steeper view that clears (:func:`clear_pitch`),
-    and comes back down, eased, once the lower views are clear again.
+    Trunks (:meth:`set_trunks`): the camera looks from behind, :data:`FOLLOW_PITCH` down,
+    while nothing stands between it and the swarm's centroid (each swarm's, with two side by
+    side; :func:`sight_blocked`). When a trunk (kept :data:`FOLLOW_SIGHT_CLEARANCE` away)
+    would, it heads for the nearest clear view (:func:`clear_view`), swung round the swarm
+    or looking down more steeply, turning smoothly (:func:`ease_view`), and settles back a
+    step at a time once the views nearer the one from behind are clear again.
 
     Take-over: viser reports each browser's camera (``client.camera.on_update``). A reported
     position that is none of the recent ones the server sent (within
