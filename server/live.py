@@ -41,8 +41,8 @@ from dataclasses import dataclass
 from typing import Any, Generic, TypeVar, cast
 
 from server.compiling import WATCH, EngineCompiling
-from sim.compare import lane_offset, snapshot_in_lane
 from sim.config import Config, ConfigError, apply_overrides, validate_config
+from sim.lanes import lane_offset, snapshot_in_lane
 from sim.record import RunRecord
 from sim.simulation import Simulation, SimulationDiverged, Snapshot
 
@@ -555,11 +555,11 @@ class LiveSession:
 class LaneSimulation(Simulation):
     """The second swarm's simulation (``sim.compare``): it flies in its own coordinates, as
     its configuration flown alone would, and its snapshots show it in its lane, ``east``
-    [m] east of the first swarm (:func:`sim.compare.snapshot_in_lane`)."""
+    [m] east of the first swarm (:func:`sim.lanes.snapshot_in_lane`)."""
 
     @property
     def east(self) -> float:
-        """How far east of the first swarm it is shown [m] (:func:`sim.compare.lane_offset`)."""
+        """How far east of the first swarm it is shown [m] (:func:`sim.lanes.lane_offset`)."""
         return lane_offset(self.config.map, self.world)
 
     def snapshot(self) -> Snapshot:

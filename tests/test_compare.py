@@ -20,8 +20,8 @@ from server.viewer.sandbox import SandboxLimits, fork_config
 from server.viewer.scene import SceneOptions, SwarmScene
 from server.viewer.source import live_frame
 from server.viewer.viewer import status_text
-from sim.compare import LANE_GAP, east_of, lane_offset
 from sim.config import ConfigError, load_config
+from sim.lanes import LANE_GAP, east_of, lane_offset
 from sim.simulation import Simulation, run_config
 from tests.fake_browsers import FakeClient, FakeHost
 from tests.helpers import wait_for

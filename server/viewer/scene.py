@@ -11,7 +11,7 @@ steeply where a trunk would stand between the camera and the swarm (:func:`sight
 again. The framing itself is a pure function (:func:`follow_pose`).
 
 Two swarms side by side (``sim.compare``) stand in two lanes: the scene draws the second
-swarm's copy of the ground, obstacles and course :func:`~sim.compare.lane_offset` east.
+swarm's copy of the ground, obstacles and course :func:`~sim.lanes.lane_offset` east.
 """
 
 from __future__ import annotations
@@ -41,9 +41,9 @@ from server.viewer.frames import heading_quaternions, ned_quaternion_to_viewer, 
 from server.viewer.rates import PRESENTER, StreamRates
 from server.viewer.source import Frame
 from server.viewer.trails import TrailBuffer
-from sim.compare import east_of, lane_offset, world_in_lane
 from sim.config import Config
 from sim.course import Loop, course_direction, course_loop
+from sim.lanes import east_of, lane_offset, world_in_lane
 from sim.world import World
 
 FloatArray = npt.NDArray[np.float64]
@@ -788,7 +788,7 @@ def migration_direction(
 
 def lanes_of(frame: Frame) -> tuple[float, ...]:
     """How far east [m] each swarm's lane stands: (0,) for one swarm; with two side by side
-    (``sim.compare``) the second's copy of the world stands :func:`~sim.compare.lane_offset`
+    (``sim.compare``) the second's copy of the world stands :func:`~sim.lanes.lane_offset`
     east of the first's."""
     if frame.groups is None:
         return (0.0,)
