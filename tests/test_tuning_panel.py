@@ -18,6 +18,7 @@ import viser
 
 from server.live import LiveSession
 from server.studies.manager import StudyManager
+from server.studies.objective import parse_objective
 from server.studies.spec import parse_spec
 from server.viewer.controls import config_value
 from server.viewer.tuning_panel import (
@@ -76,7 +77,11 @@ class FakeExecutor:
                 index,
                 {
                     "status": "done",
-                    "summary": {"speed_mean": {"mean": speed}, "union": {"min": 1.0}},
+                    "summary": {
+                        "speed_mean": {"mean": speed},
+                        "order": {"mean": 0.9},
+                        "union": {"min": 1.0},
+                    },
                     "totals": {"agent_collision_steps": 0.0, "obstacle_collision_steps": 0.0},
                     "phi": {},
                     "n_agents": config["swarm"]["nb_agents"],
@@ -148,6 +153,29 @@ def test_every_goal_turns_two_to_four_settings_around_the_live_values(preset, tm
         assert spec.overrides == {"sim.end_time": 20.0} and spec.seeds == [config.sim.seed]
         assert parse_spec(spec.model_dump(mode="json"), kind="tune") == spec
         assert spec.config_for({"sim.end_time": config.sim.end_time}) == config  # the live one
+
+
+def test_every_goal_keeps_the_order_and_the_union_of_the_current_swarm():
+    config = load_config("classroom")
+    for goal in GOALS:
+        objective = parse_objective(goal.objective(config))
+        assert set(objective.keep) == {"order.mean", "union.min"}, goal.title
+        assert "below the current swarm's" in goal.score and not plain(goal.score)
+    faster = parse_objective(GOALS[0].objective(config))
+
+    def flown(order: float, speed: float) -> dict:
+        return {
+            "status": "done",
+            "summary": {
+                "order": {"mean": order},
+                "union": {"min": 1.0},
+                "speed_mean": {"mean": speed},
+            },
+            "totals": {"agent_collision_steps": 0.0, "obstacle_collision_steps": 0.0},
+        }
+
+    kept = faster.with_reference([flown(0.82, 3.5)])
+    assert kept.value(flown(0.24, 7.0)) < kept.value(flown(0.82, 3.5))  # a crowd scores less
 
 
 def test_goals_and_their_settings_are_described_in_words(live, gui, tmp_path):

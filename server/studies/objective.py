@@ -44,7 +44,11 @@ Where a term has no counterpart here:
 series of ``swarmlab run``'s summary, e.g. ``order.mean``) and ``totals.name`` (a run total,
 e.g. ``totals.agent_collision_steps``). Every objective is maximised: give a negative weight to
 minimise. A string ``"order.mean"`` is a one-key objective, ``"-totals.agent_collision_steps"``
-its negation.
+its negation. A weighted objective may also ``keep`` keys at the base's level: with ``keep =
+{"order.mean" = 50}`` every unit that a run's mean order falls below the base's (trial 0's,
+its mean over the seeds) costs 50; a key above the base's costs nothing. ``{"order.mean" =
+{weight = 50, margin = 0.03}}`` lets it fall 0.03 below the base's for free. The base's values
+are filled in once trial 0 has flown (:func:`with_reference`); until then nothing is kept.
 
 Each objective is evaluated per seed, then averaged over the seeds.
 """
@@ -218,17 +222,53 @@ class Vasarhelyi2018:
 
 
 @dataclass(frozen=True)
+class Keep:
+    """A key held at the base's level: each unit below the base's value, less ``margin``,
+    costs ``weight``."""
+
+    weight: float
+    margin: float = 0.0
+
+
+@dataclass(frozen=True)
 class Weighted:
-    """Σ weight × summary value over keys ``series.stat`` and ``totals.name``."""
+    """Σ weight × summary value over keys ``series.stat`` and ``totals.name``, minus, for
+    each key of ``keep``, its cost of falling below ``reference`` (the base's value of that
+    key; None: not known yet, nothing is kept)."""
 
     name: str
     weights: dict[str, float] = field(default_factory=dict)
+    keep: dict[str, Keep] = field(default_factory=dict)
+    reference: dict[str, float] | None = None
 
     def value(self, result: Mapping[str, Any]) -> float:
-        """The weighted sum for one run; NaN when a value is undefined or the run diverged."""
+        """The weighted sum for one run, less its shortfalls; NaN when a value is undefined
+        or the run diverged."""
         if result["status"] != "done":
             return math.nan
-        return float(sum(w * summary_value(result, key) for key, w in self.weights.items()))
+        total = sum(w * summary_value(result, key) for key, w in self.weights.items())
+        return float(total - self.shortfall(result))
+
+    def shortfall(self, result: Mapping[str, Any]) -> float:
+        """Σ weight × (reference − margin − value) over the kept keys below that."""
+        if self.reference is None:
+            return 0.0
+        return sum(
+            keep.weight * max(0.0, self.reference[key] - keep.margin - summary_value(result, key))
+            for key, keep in self.keep.items()
+            if math.isfinite(self.reference.get(key, math.nan))
+        )
+
+    def with_reference(self, base_runs: list[Mapping[str, Any]]) -> Weighted:
+        """This objective keeping its ``keep`` keys at their mean over ``base_runs`` (the
+        base's runs, one per seed; those that diverged are left out)."""
+        done = [run for run in base_runs if run["status"] == "done"]
+        if not self.keep or not done:
+            return self
+        reference = {
+            key: float(np.mean([summary_value(run, key) for run in done])) for key in self.keep
+        }
+        return replace(self, reference=reference)
 
 
 Objective = Vasarhelyi2018 | Weighted
@@ -282,21 +322,59 @@ def parse_objective(value: Any) -> Objective:
                 raise ValueError(f"{key}: must be a finite number > 0")
         return Vasarhelyi2018(**{k: float(v) for k, v in options.items()})
     weights = table.get("weights")
-    unknown = sorted(set(table) - {"name", "weights"})
+    unknown = sorted(set(table) - {"name", "weights", "keep"})
     if unknown:
-        raise ValueError(f"{unknown[0]}: unknown field; an objective has name and weights")
+        raise ValueError(f"{unknown[0]}: unknown field; an objective has name, weights and keep")
     if not isinstance(weights, Mapping) or not weights:
         raise ValueError("weights: give a table of summary key -> weight")
-    for key, weight in weights.items():
-        check_key(key)
-        if not (isinstance(weight, int | float) and not isinstance(weight, bool)):
-            raise ValueError(f"weights.{key}: must be a number")
-        if not math.isfinite(weight):
-            raise ValueError(f"weights.{key}: must be finite")
+    keep = table.get("keep", {})
+    if not isinstance(keep, Mapping):
+        raise ValueError("keep: give a table of summary key -> weight per unit below the base")
     name = table.get("name") or "weighted"
     if not isinstance(name, str):
         raise ValueError("name: must be a string")
-    return Weighted(name=name, weights={k: float(w) for k, w in weights.items()})
+    return Weighted(
+        name=name,
+        weights=_key_weights("weights", weights),
+        keep=_keep_weights(keep),
+    )
+
+
+def _key_weights(table: str, weights: Mapping[str, Any]) -> dict[str, float]:
+    """``weights`` (summary key -> number) checked; ValueError naming ``table.key``."""
+    for key in weights:
+        check_key(key)
+    return {key: _finite(f"{table}.{key}", weight) for key, weight in weights.items()}
+
+
+def _finite(name: str, value: Any) -> float:
+    """``value`` as a float; ValueError naming ``name`` unless it is a finite number."""
+    if not (isinstance(value, int | float) and not isinstance(value, bool)):
+        raise ValueError(f"{name}: must be a number")
+    if not math.isfinite(value):
+        raise ValueError(f"{name}: must be finite")
+    return float(value)
+
+
+def _keep_weights(keep: Mapping[str, Any]) -> dict[str, Keep]:
+    """``keep`` (summary key -> cost per unit below the base, or a table of ``weight`` and
+    ``margin``) checked: costs above 0, margins at least 0."""
+    out = {}
+    for key, value in keep.items():
+        check_key(key)
+        table = dict(value) if isinstance(value, Mapping) else {"weight": value}
+        unknown = sorted(set(table) - {"weight", "margin"})
+        if unknown:
+            raise ValueError(f"keep.{key}.{unknown[0]}: unknown field; give weight and margin")
+        name = f"keep.{key}" if not isinstance(value, Mapping) else f"keep.{key}.weight"
+        weight = _finite(name, table.get("weight"))
+        margin = _finite(f"keep.{key}.margin", table.get("margin", 0.0))
+        if not weight > 0:
+            raise ValueError(f"{name}: must be above 0 (the cost of each unit below the base)")
+        if margin < 0:
+            raise ValueError(f"keep.{key}.margin: must be at least 0")
+        out[key] = Keep(weight, margin)
+    return out
 
 
 def parse_objectives(value: Any) -> list[Objective]:
@@ -315,6 +393,14 @@ def parse_objectives(value: Any) -> list[Objective]:
 def for_base(objectives: list[Objective], v_ref: float) -> list[Objective]:
     """The objectives with the base configuration's values filled in (``v_ref`` [m/s])."""
     return [o.for_base(v_ref) if isinstance(o, Vasarhelyi2018) else o for o in objectives]
+
+
+def with_reference(
+    objectives: list[Objective], base_runs: list[Mapping[str, Any]]
+) -> list[Objective]:
+    """The objectives keeping their ``keep`` keys at the base's level, from ``base_runs``
+    (trial 0's runs, one per seed)."""
+    return [o.with_reference(base_runs) if isinstance(o, Weighted) else o for o in objectives]
 
 
 def mean_over_seeds(objective: Objective, results: list[Mapping[str, Any]]) -> float:

@@ -12,7 +12,9 @@ trials before it and its seed. On resume, the first batch with a trial left to r
 again the same way: the trials of it already stored keep their parameters (they are the ones
 asked again), the missing ones are stored, and only the unfinished trials run. Whatever
 interrupted a study (the sampler, a run, a kill between storing two trials), the resumed study
-equals an uninterrupted one; finished trials are never repeated.
+equals an uninterrupted one; finished trials are never repeated. An objective that keeps keys
+at the base's level (``keep``) takes that level from trial 0's runs, stored in the study for
+the later batches and a resume.
 
 Samplers: ``cmaes`` (CMA-ES from the middle of the ranges), ``tpe``, ``random``, and ``nsga2``
 for several objectives (a Pareto front). After every batch the outputs are rewritten:
@@ -44,7 +46,7 @@ from optuna.trial import FrozenTrial, TrialState
 import sim
 from server.studies import toml_out
 from server.studies.executors import Executor
-from server.studies.objective import Objective, Vasarhelyi2018, for_base
+from server.studies.objective import Objective, Vasarhelyi2018, Weighted, for_base, with_reference
 from server.studies.spec import SpecError, TuneSpec, spec_difference
 from server.studies.sweep import run_summary, write_csv, write_provenance
 from sim.config import apply_overrides, read_preset
@@ -327,6 +329,7 @@ def _evaluate(
         collected.append((index, jobs[index][0], result))
     for _, number, result in sorted(collected, key=lambda item: item[0]):
         results[number].append(result)
+    objectives = _kept(study, objectives, results.get(0))
     for number in numbers:
         runs = results[number]
         values = [float(np.mean([o.value(r) for r in runs])) for o in objectives]
@@ -338,6 +341,24 @@ def _evaluate(
             study.tell(number, values)
         else:
             study.tell(number, state=TrialState.FAIL)
+
+
+BASE_RUNS = "base_runs"
+"""The study attribute holding trial 0's runs (status, summary, totals) for ``keep``."""
+
+
+def _kept(
+    study: optuna.Study, objectives: list[Objective], base_runs: list[dict[str, Any]] | None
+) -> list[Objective]:
+    """The objectives keeping their ``keep`` keys at the base's level: from ``base_runs``
+    (trial 0's, flown in this batch: stored in the study for the later batches and a
+    resume), else from the stored ones."""
+    if not any(isinstance(o, Weighted) and o.keep for o in objectives):
+        return objectives
+    if base_runs is not None:
+        kept = [{k: run.get(k, {}) for k in ("status", "summary", "totals")} for run in base_runs]
+        study.set_user_attr(BASE_RUNS, kept)
+    return with_reference(objectives, study.user_attrs.get(BASE_RUNS, []))
 
 
 def _trial_attrs(

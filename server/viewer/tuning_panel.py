@@ -32,7 +32,7 @@ import threading
 import time
 import uuid
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -99,35 +99,67 @@ class Knob:
     obstacles: bool = False
 
 
+KEEP: Mapping[str, Any] = {"order.mean": {"weight": 50.0, "margin": 0.03}, "union.min": 50.0}
+"""What every goal keeps at the current swarm's level (the objective's ``keep``): each 0.01
+that the mean order falls more than 0.03 below the current swarm's, or the smallest union
+below it, costs 0.5, as much as 0.5 m/s of speed: a flock does not turn into a crowd, nor
+split, for a goal."""
+
+KEEP_WORDS = (
+    "minus 0.5 for every hundredth that the order falls more than 0.03 below the current "
+    "swarm's, or the union (the swarm in one piece) below it"
+)
+
+
+@dataclass(frozen=True)
+class Aim:
+    """What a goal is after, as one summary ``key`` that should get ``better`` ("higher" or
+    "lower"), named ``words`` with its ``unit``."""
+
+    key: str
+    better: str
+    words: str
+    unit: str = ""
+
+    def improved(self, before: float, after: float) -> bool:
+        """Whether ``after`` is better than ``before``."""
+        return after > before if self.better == "higher" else after < before
+
+
 @dataclass(frozen=True)
 class Goal:
     """A plain-language goal: a weighted objective and the knobs it turns.
 
     ``weights`` maps summary keys (``series.stat``, ``totals.name``) to weights; the collision
     totals count steps, so their weights are per simulated second and scaled by ``sim.dt``.
-    ``knobs`` are the knobs of every algorithm, then ``by_algorithm``'s of the live one.
+    ``keep`` (:data:`KEEP`) holds those keys at the current swarm's level; ``aim`` is what
+    the goal is after, in one number. ``knobs`` are the knobs of every algorithm, then
+    ``by_algorithm``'s of the live one.
     """
 
     title: str
     description: str
     score: str
     weights: Mapping[str, float]
+    aim: Aim
     knobs: tuple[Knob, ...] = ()
     by_algorithm: Mapping[str, tuple[Knob, ...]] | None = None
     needs_obstacles: bool = False
+    keep: Mapping[str, Any] = field(default_factory=lambda: dict(KEEP))
 
     def knobs_for(self, algorithm: str) -> tuple[Knob, ...]:
         """The knobs this goal turns for ``algorithm``."""
         return self.knobs + tuple((self.by_algorithm or {}).get(algorithm, ()))
 
     def objective(self, config: Config) -> dict[str, Any]:
-        """The weighted objective of ``config`` (collision steps weighted per second)."""
+        """The weighted objective of ``config`` (collision steps weighted per second),
+        keeping order and union at the current swarm's level."""
         dt = config.sim.dt
         weights = {
             key: weight * dt if key.endswith("_collision_steps") else weight
             for key, weight in self.weights.items()
         }
-        return {"name": "viewer goal", "weights": weights}
+        return {"name": "viewer goal", "weights": weights, "keep": dict(self.keep)}
 
 
 THIRD = 1 / 3
@@ -137,13 +169,14 @@ GOALS: tuple[Goal, ...] = (
         "Faster without collisions",
         "Fly faster, with no drone touching another or an obstacle and the swarm in one piece.",
         "mean speed in m/s, plus 2 when the swarm stays in one piece, minus 1 for every "
-        "second two drones touch (or a drone touches an obstacle)",
+        f"second two drones touch (or a drone touches an obstacle), {KEEP_WORDS}",
         {
             "speed_mean.mean": 1.0,
             "union.min": 2.0,
             "totals.agent_collision_steps": -1.0,
             "totals.obstacle_collision_steps": -1.0,
         },
+        Aim("speed_mean.mean", "higher", "mean speed", "m/s"),
         knobs=(Knob("swarm.v_ref", 0.8, 1.8, log=False, cap="swarm.max_v"),),
         by_algorithm={
             "vasarhelyi": (
@@ -162,12 +195,13 @@ GOALS: tuple[Goal, ...] = (
         "Tighter and orderly",
         "Fly closer together, all in the same direction, without touching.",
         "10 times the order (1: every drone flies the same way), minus 0.2 per metre between "
-        "nearest neighbours, minus 1 for every second two drones touch",
+        f"nearest neighbours, minus 1 for every second two drones touch, {KEEP_WORDS}",
         {
             "order.mean": 10.0,
             "dist_nn_mean.mean": -0.2,
             "totals.agent_collision_steps": -1.0,
         },
+        Aim("dist_nn_mean.mean", "lower", "distance to the nearest neighbour", "m"),
         knobs=(Knob("swarm.d_ref", 0.5, 1.2, log=False),),
         by_algorithm={
             "vasarhelyi": (
@@ -186,26 +220,29 @@ GOALS: tuple[Goal, ...] = (
         "Safer around obstacles",
         "Keep well clear of the obstacles while still moving on.",
         "0.5 per metre of the closest approach to an obstacle, plus 0.5 per m/s of mean "
-        "speed, minus 5 for every second a drone touches an obstacle",
+        "speed, minus 5 for every second a drone touches an obstacle, minus 5 per m/s that "
+        f"the mean speed falls more than 0.2 m/s below the current swarm's, {KEEP_WORDS}",
         {
             "dist_obs_min.min": 0.5,
             "speed_mean.mean": 0.5,
             "totals.obstacle_collision_steps": -5.0,
         },
-        by_algorithm={
+        Aim("dist_obs_min.min", "higher", "closest approach to an obstacle", "m"),
+        by_algorithm={  # the margin, and the push away, never below the live ones
             "vasarhelyi": (
-                Knob("vasarhelyi.r0_shill", 0.5, 3.0),
-                Knob("vasarhelyi.v_shill", 0.5, 2.0),
+                Knob("vasarhelyi.r0_shill", 1.0, 3.0),
+                Knob("vasarhelyi.v_shill", 1.0, 2.0),
                 Knob("vasarhelyi.p_shill", 0.5, 2.0),
                 Knob("vasarhelyi.a_shill", 0.5, 2.0),
             ),
             "olfati_saber": (
-                Knob("olfati_saber.r0", 0.5, 2.0),
-                Knob("olfati_saber.c_pm_obs", THIRD, 3.0),
+                Knob("olfati_saber.r0", 1.0, 2.0),
+                Knob("olfati_saber.c_pm_obs", 1.0, 3.0),
                 Knob("olfati_saber.lambda_", 0.5, 2.0),
             ),
         },
         needs_obstacles=True,
+        keep={**KEEP, "speed_mean.mean": {"weight": 5.0, "margin": 0.2}},  # no halt in a clearing
     ),
 )
 """The goals of the dropdown, in order."""
@@ -360,6 +397,25 @@ def write_base(config: Config, folder: Path) -> Path:
         path.unlink(missing_ok=True)
         raise Refused("This swarm's settings cannot be written down for a tuning.")
     return path
+
+
+def goal_spec(
+    goal: Goal, config: Config, folder: Path, trials: int, flight: float, batch: int
+) -> TuneSpec:
+    """The panel's study of ``goal`` on ``config``, its base written in ``folder``:
+    :class:`Refused` when the goal does not fit the swarm (nothing to tune, no obstacles to
+    keep clear of) or the swarm cannot be written down (no base is left behind then)."""
+    if goal.needs_obstacles and not has_obstacles(config):
+        raise Refused(
+            f"{goal.title}: this swarm flies in open sky, with no obstacle to keep clear "
+            "of. Pick another goal, or switch the obstacles on."
+        )
+    base = write_base(config, folder)
+    try:
+        return tune_spec(goal, config, base, trials, flight, batch)
+    except (ConfigError, Refused):
+        base.unlink(missing_ok=True)
+        raise
 
 
 def tune_spec(
@@ -564,20 +620,10 @@ class TuningPanel:
             return study_id
 
     def _spec(self, goal: Goal, config: Config, manager: StudyManager) -> TuneSpec:
-        if goal.needs_obstacles and not has_obstacles(config):
-            raise Refused(
-                f"{goal.title}: this swarm flies in open sky, with no obstacle to keep clear "
-                "of. Pick another goal, or switch the obstacles on."
-            )
         length = self.lengths[self.length.value]
         flight = min(length.flight, config.sim.end_time)
         trials = plan_trials(length, flight, self._session.status()["rtf"], self._workers)
-        base = write_base(config, manager.root / BASES)
-        try:
-            return tune_spec(goal, config, base, trials, flight, self._workers)
-        except (ConfigError, Refused):
-            base.unlink(missing_ok=True)
-            raise
+        return goal_spec(goal, config, manager.root / BASES, trials, flight, self._workers)
 
     def stop(self, client: viser.ClientHandle | None = None) -> bool:
         """Stop the running tuning after the flights in progress (the live swarm is kept);
