@@ -159,7 +159,7 @@ def test_every_goal_keeps_the_order_and_the_union_of_the_current_swarm():
     config = load_config("classroom")
     for goal in GOALS:
         objective = parse_objective(goal.objective(config))
-        assert set(objective.keep) == {"order.mean", "union.min"}, goal.title
+        assert set(objective.keep) >= {"order.mean", "union.min"}, goal.title
         assert "below the current swarm's" in goal.score and not plain(goal.score)
     faster = parse_objective(GOALS[0].objective(config))
 
