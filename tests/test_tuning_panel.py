@@ -28,6 +28,7 @@ from server.viewer.tuning_panel import (
     Refused,
     TuningPanel,
     base_data,
+    failure_text,
     param_ranges,
     plan_trials,
     tune_spec,
@@ -50,7 +51,8 @@ def plain(text: str) -> list[str]:
 class FakeExecutor:
     """Scores without simulating: a run's mean speed is its reference speed, so the fastest
     candidate is the best (``reverse``: the one nearest the base's ``v_ref``, trial 0). With a
-    ``gate``, every batch waits for it; ``error`` makes every batch fail."""
+    ``gate``, every batch waits for it; ``error`` makes every batch from ``fail_from`` on
+    fail."""
 
     workers = 1
 
@@ -59,16 +61,18 @@ class FakeExecutor:
         *,
         gate: threading.Event | None = None,
         error: Exception | None = None,
+        fail_from: int = 1,
         reverse: float | None = None,
     ) -> None:
         self.gate, self.error, self.reverse = gate, error, reverse
+        self.fail_from = fail_from
         self.batches = 0
 
     def run(self, configs: Sequence[dict[str, Any]]) -> Iterator[tuple[int, dict[str, Any]]]:
         self.batches += 1
         if self.gate is not None:
             assert self.gate.wait(60), "the test never opened the gate"
-        if self.error is not None:
+        if self.error is not None and self.batches >= self.fail_from:
             raise self.error
         for index, config in enumerate(configs):
             v_ref = config["swarm"]["v_ref"]
@@ -311,17 +315,94 @@ def test_a_tuning_running_from_the_dashboard_is_not_doubled(live, gui, tmp_path)
     manager.close()
 
 
-def test_a_failed_tuning_shows_its_error(live, gui, tmp_path):
+def test_a_failed_tuning_says_so_in_words(live, gui, tmp_path):
     notes = []
     manager = StudyManager(tmp_path, lambda: FakeExecutor(error=RuntimeError("worker lost")))
     panel = make_panel(gui, live, manager, notes)
     assert panel.start() is not None
     assert wait_for(lambda: not panel.running, 60)
-    assert panel.status.content == "The tuning failed: RuntimeError: worker lost"
-    assert notes[-1] == ("Tuning failed", "The tuning failed: RuntimeError: worker lost")
+    assert panel.status.content == "Tuning could not start: worker lost."
+    assert notes[-1] == ("Tuning failed", "Tuning could not start: worker lost.")
     assert live.status()["generation"] == 0
     assert panel.start() is not None  # a new tuning may start
     assert wait_for(lambda: not panel.running, 60)
+
+
+CMAES_MISSING = (
+    "Tuning could not start: the CMA-ES sampler needs the 'cmaes' package (pip install cmaes)."
+)
+
+
+def test_a_missing_package_is_said_in_the_status_and_a_notification(live, gui, tmp_path):
+    notes = []
+    missing = ModuleNotFoundError("No module named 'cmaes'", name="cmaes")  # a fresh install
+    manager = StudyManager(tmp_path, lambda: FakeExecutor(error=missing))
+    panel = make_panel(gui, live, manager, notes)
+    assert panel.start() is not None
+    assert wait_for(lambda: not panel.running, 60)
+    assert panel.status.content == CMAES_MISSING and panel.status.visible
+    assert notes[-1] == ("Tuning failed", CMAES_MISSING)
+    assert not panel.start_button.disabled and not panel.progress.visible
+
+
+def test_a_tuning_failing_halfway_says_how_far_it_got(live, gui, tmp_path):
+    notes = []
+    broken = FakeExecutor(error=MemoryError(), fail_from=2)  # trial 0 flies, then it fails
+    panel = make_panel(gui, live, StudyManager(tmp_path, lambda: broken), notes)
+    assert panel.start() is not None
+    assert wait_for(lambda: not panel.running, 60)
+    assert panel.status.content == (
+        "The tuning stopped after 1 of 4 trials: the computer ran out of memory (try the "
+        "shorter length, or fewer drones)."
+    )
+
+
+def test_a_tuning_that_fails_as_it_starts_says_so_in_words(live, gui, tmp_path):
+    class ReadOnly(StudyManager):
+        def submit(self, spec):
+            raise PermissionError(13, "Permission denied", str(self.root / "x"))
+
+    notes = []
+    panel = make_panel(gui, live, ReadOnly(tmp_path, FakeExecutor), notes)
+    assert panel.start() is None and not panel.running
+    expected = "Tuning could not start: the folder of the tunings cannot be written."
+    assert panel.status.content == expected and notes[-1] == ("Tuning failed", expected)
+
+    def no_optuna():
+        raise ModuleNotFoundError("No module named 'optuna'", name="optuna")
+
+    panel.manager = no_optuna
+    assert panel.start() is None
+    assert panel.status.content == (
+        "Tuning could not start: tuning needs the 'optuna' package (pip install optuna)."
+    )
+
+
+@pytest.mark.parametrize(
+    ("error", "words"),
+    [
+        (ModuleNotFoundError("No module named 'cmaes'"), CMAES_MISSING),
+        ("ModuleNotFoundError: No module named 'cmaes'", CMAES_MISSING),  # a study's error
+        (
+            "ImportError: No module named 'ray.util'",
+            "Tuning could not start: a Ray cluster needs the 'ray' package (pip install ray).",
+        ),
+        (
+            "BrokenProcessPool: A process in the process pool was terminated abruptly",
+            "Tuning could not start: a worker process stopped unexpectedly (the computer may "
+            "be short of memory).",
+        ),
+        (OSError(28, "No space left on device"), "Tuning could not start: the disk is full."),
+        (KeyError(), "Tuning could not start: an unexpected error (KeyError)."),
+        (
+            ValueError("swarm.v_ref: Input should be greater than 0"),
+            "Tuning could not start: Reference speed: Input should be greater than 0.",
+        ),
+    ],
+)
+def test_failures_are_mapped_to_plain_sentences(error, words):
+    assert failure_text(error) == words
+    assert not plain(words.replace("pip install", ""))
 
 
 def test_on_its_own_the_panel_runs_worker_processes_beside_the_store(live, gui, tmp_path):

@@ -27,6 +27,7 @@ import json
 import logging
 import math
 import os
+import re
 import tempfile
 import threading
 import time
@@ -460,6 +461,78 @@ def _number(value: Any) -> str:
 
 
 # --------------------------------------------------------------------------------------------
+# Failures in words
+
+
+PACKAGES: Mapping[str, str] = {
+    "cmaes": "the CMA-ES sampler",
+    "optuna": "tuning",
+    "ray": "a Ray cluster",
+    "scipy": "the order parameters",
+    "numba": "the simulation engine",
+}
+"""What needs each package a tuning imports (a module's top-level name) [words]."""
+
+_MISSING_MODULE = re.compile(r"No module named '([\w.]+)'")
+
+
+@dataclass(frozen=True)
+class Failure:
+    """An exception as the panel reads it: the type's ``kind`` (``"ModuleNotFoundError"``)
+    and its ``message``, from the exception or from ``"Kind: message"`` (a study's error)."""
+
+    kind: str
+    message: str
+
+    @classmethod
+    def of(cls, error: BaseException | str) -> Failure:
+        """The failure of an exception, or of its ``"Kind: message"`` text."""
+        if isinstance(error, BaseException):
+            return cls(type(error).__name__, str(error))
+        kind, sep, message = error.partition(": ")
+        if sep and kind.isidentifier():
+            return cls(kind, message)
+        return cls("", error)
+
+    def missing_module(self) -> str | None:
+        """The top-level name of the module that could not be imported, or None."""
+        match = _MISSING_MODULE.search(self.message)
+        if self.kind not in ("ModuleNotFoundError", "ImportError") or match is None:
+            return None
+        return match.group(1).split(".")[0]
+
+
+def what_went_wrong(failure: Failure) -> str:
+    """The cause of ``failure`` in plain words, with what to do where there is something."""
+    module = failure.missing_module()
+    if module is not None:
+        needs = PACKAGES.get(module, "the tuning")
+        return f"{needs} needs the '{module}' package (pip install {module})"
+    if failure.kind == "MemoryError":
+        return "the computer ran out of memory (try the shorter length, or fewer drones)"
+    if failure.kind == "BrokenProcessPool":
+        return "a worker process stopped unexpectedly (the computer may be short of memory)"
+    if "No space left on device" in failure.message:
+        return "the disk is full"
+    if failure.kind == "PermissionError":
+        return "the folder of the tunings cannot be written"
+    if not failure.message:
+        return f"an unexpected error ({failure.kind or 'no message'})"
+    return plain_message(failure.message)
+
+
+def failure_text(error: BaseException | str, done: int = 0, total: int = 0) -> str:
+    """A failed tuning in one sentence: "Tuning could not start: ..." before any trial
+    finished, else "The tuning stopped after ``done`` of ``total`` trials: ..."."""
+    head = (
+        "Tuning could not start"
+        if done == 0
+        else f"The tuning stopped after {done} of {total} trials"
+    )
+    return f"{head}: {what_went_wrong(Failure.of(error))}."
+
+
+# --------------------------------------------------------------------------------------------
 # The panel
 
 
@@ -576,48 +649,54 @@ class TuningPanel:
 
     def start(self, client: viser.ClientHandle | None = None) -> str | None:
         """Start a tuning of the chosen goal and length; its study id (None: refused, the
-        reason shown to ``client``)."""
+        reason shown to ``client``, or failed, said in the status and to every browser)."""
         with self._lock:
             if self._job is not None:
                 self._refuse(client, "A tuning is already running: wait for it, or press Stop.")
                 return None
-            manager = self.manager()
-            if any(s["state"] in ("queued", "running") for s in manager.list()):
-                self._refuse(
-                    client,
-                    "A tuning started from the dashboard is running: wait for it, or stop it "
-                    "on the Studies page.",
-                )
-                return None
-            goal = self.goals[self.goal.value]
-            config = self._session.config
-            self._describe()  # the live algorithm may have changed since
             try:
-                spec = self._spec(goal, config, manager)
-            except (Refused, ConfigError) as err:
-                self._refuse(client, plain_message(str(err)))
+                return self._start(client)
+            except Exception as err:  # a missing package, the folder...: said where one looks
+                self._fail(err)
                 return None
-            try:
-                study_id = manager.submit(spec)
-            except RuntimeError as err:  # the queue is full
-                self._refuse(client, plain_message(str(err)))
-                return None
-            self._job = Job(study_id, spec, goal, config, manager)
-            self._wake.clear()
-            self.start_button.disabled = True
-            self.stop_button.disabled = False
-            self.progress.value = 0.0
-            self.progress.visible = True
-            self._show(
-                f"**{goal.title}:** the current swarm flies first, then "
-                f"{spec.trials - 1} candidates ({_number(spec.overrides['sim.end_time'])} s "
-                "flights)."
+
+    def _start(self, client: viser.ClientHandle | None) -> str | None:
+        """:meth:`start` under the lock; refusals are shown here, failures raised."""
+        manager = self.manager()
+        from server.studies.manager import StudyQueueFull  # optuna, once a tuning starts
+
+        if any(s["state"] in ("queued", "running") for s in manager.list()):
+            self._refuse(
+                client,
+                "A tuning started from the dashboard is running: wait for it, or stop it "
+                "on the Studies page.",
             )
-            self._thread = threading.Thread(
-                target=self._follow, args=(self._job,), name="viewer-tuning", daemon=True
-            )
-            self._thread.start()
-            return study_id
+            return None
+        goal = self.goals[self.goal.value]
+        config = self._session.config
+        self._describe()  # the live algorithm may have changed since
+        try:
+            spec = self._spec(goal, config, manager)
+            study_id = manager.submit(spec)
+        except (Refused, ConfigError, StudyQueueFull) as err:
+            self._refuse(client, plain_message(str(err)))
+            return None
+        self._job = Job(study_id, spec, goal, config, manager)
+        self._wake.clear()
+        self.start_button.disabled = True
+        self.stop_button.disabled = False
+        self.progress.value = 0.0
+        self.progress.visible = True
+        self._show(
+            f"**{goal.title}:** the current swarm flies first, then "
+            f"{spec.trials - 1} candidates ({_number(spec.overrides['sim.end_time'])} s "
+            "flights)."
+        )
+        self._thread = threading.Thread(
+            target=self._follow, args=(self._job,), name="viewer-tuning", daemon=True
+        )
+        self._thread.start()
+        return study_id
 
     def _spec(self, goal: Goal, config: Config, manager: StudyManager) -> TuneSpec:
         length = self.lengths[self.length.value]
@@ -663,7 +742,7 @@ class TuningPanel:
                     self._wake.clear()
         except Exception as err:  # the panel must say so, never hang on "running"
             log.exception("viewer tuning failed")
-            self._end(job, f"The tuning failed: {plain_message(str(err))}", colour="red")
+            self._end(job, failure_text(err), colour="red", title="Tuning failed")
 
     def _show_progress(self, job: Job, summary: dict[str, Any] | None) -> None:
         total = job.spec.trials
@@ -684,8 +763,8 @@ class TuningPanel:
     def _finish(self, job: Job, entry: Entry, summary: dict[str, Any] | None) -> None:
         done = summary["trials_done"] if summary else 0
         if entry.state == "failed":
-            error = plain_message(entry.error or "unknown error")
-            self._end(job, f"The tuning failed: {error}", colour="red", title="Tuning failed")
+            text = failure_text(entry.error or "", done, job.spec.trials)
+            self._end(job, text, colour="red", title="Tuning failed")
             return
         if entry.state != "done" or job.stopping:  # Stop during the last flights, too
             self._end(
@@ -740,6 +819,13 @@ class TuningPanel:
                 self._job = None
 
     # ------------------------------------------------------------------ text
+
+    def _fail(self, error: Exception) -> None:
+        """A tuning that failed as it started: in words in the status and to every browser."""
+        log.error("viewer tuning could not start", exc_info=error)
+        message = failure_text(error)
+        self._show(message)
+        self._notify(None, message, title="Tuning failed", colour="red")
 
     def _refuse(self, client: viser.ClientHandle | None, message: str) -> None:
         self._notify(client, message, title="Refused", colour="red")
