@@ -28,9 +28,12 @@ from server.viewer.tuning_panel import (
     Refused,
     TuningPanel,
     base_data,
+    duration_words,
     failure_text,
     param_ranges,
     plan_trials,
+    plan_tuning,
+    time_left,
     tune_spec,
     write_base,
 )
@@ -51,8 +54,8 @@ def plain(text: str) -> list[str]:
 class FakeExecutor:
     """Scores without simulating: a run's mean speed is its reference speed, so the fastest
     candidate is the best (``reverse``: the one nearest the base's ``v_ref``, trial 0). With a
-    ``gate``, every batch waits for it; ``error`` makes every batch from ``fail_from`` on
-    fail."""
+    ``gate``, every batch waits for it; with ``turns``, each batch takes one of its turns;
+    ``error`` makes every batch from ``fail_from`` on fail."""
 
     workers = 1
 
@@ -60,11 +63,12 @@ class FakeExecutor:
         self,
         *,
         gate: threading.Event | None = None,
+        turns: threading.Semaphore | None = None,
         error: Exception | None = None,
         fail_from: int = 1,
         reverse: float | None = None,
     ) -> None:
-        self.gate, self.error, self.reverse = gate, error, reverse
+        self.gate, self.turns, self.error, self.reverse = gate, turns, error, reverse
         self.fail_from = fail_from
         self.batches = 0
 
@@ -72,6 +76,8 @@ class FakeExecutor:
         self.batches += 1
         if self.gate is not None:
             assert self.gate.wait(60), "the test never opened the gate"
+        if self.turns is not None:
+            assert self.turns.acquire(timeout=60), "the test gave no turn"
         if self.error is not None and self.batches >= self.fail_from:
             raise self.error
         for index, config in enumerate(configs):
@@ -222,6 +228,83 @@ def test_the_base_file_gives_the_live_configuration_back(tmp_path):
     assert not plain(str(err.value))
     changed = small_config(**{"swarm.v_ref": 3.3, "realism.comm_range": 50.0})
     assert validate_config(read_preset(write_base(changed, tmp_path))) == changed
+
+
+def test_before_start_the_panel_says_how_long_at_the_measured_speed(live, gui, tmp_path):
+    measured = [0.5]  # computing seconds per simulated second, as the live swarm measures
+    panel = TuningPanel(
+        gui,
+        live,
+        lambda *args, **kw: None,
+        workers=1,
+        lengths={"About 1 minute": Length(60.0, 20.0, 2, 40)},
+        speed=lambda: measured[0],
+    )
+    try:
+        # 20 s flights at 0.5 s/s, 1.25 times that with the recording: 12.5 s each; 4 fit
+        assert panel.estimate.content == (
+            "4 test flights of 20 s: about 1 min on this computer, at the speed the live "
+            "swarm computes now."
+        )
+        measured[0] = 1.5  # a loaded machine: only the 2 trials of the least fit, 83 s
+        panel.show_estimate()
+        assert panel.estimate.content.startswith("2 test flights of 20 s: about 1 min 20 s")
+        measured[0] = math.nan  # not flown yet
+        panel.show_estimate()
+        assert "a guess" in panel.estimate.content and not plain(panel.estimate.content)
+    finally:
+        panel.close()
+
+
+def test_the_plan_adds_the_start_up_and_one_batch_after_another():
+    length = Length(60.0, 20.0, 2, 40)
+    one = plan_tuning(length, 20.0, 0.5, 1)
+    assert (one.trials, one.seconds, one.measured) == (4, 8.0 + 4 * 12.5, True)
+    two = plan_tuning(length, 20.0, 0.5, 2)
+    assert (two.trials, two.seconds) == (8, 8.0 + 4 * 12.5)  # twice the trials, same time
+    guess = plan_tuning(length, 20.0, math.nan, 1)
+    assert not guess.measured and guess.trials == plan_trials(length, 20.0, 0.1, 1)
+    assert time_left(one, 20.0, 0) == one.seconds - 20.0  # no trial yet: the plan
+    assert time_left(one, 30.0, 2) == 30.0  # 15 s a trial so far, two to go
+    assert [duration_words(x) for x in (3, 44, 58, 83, 128, 900)] == [
+        "about 5 s",
+        "about 45 s",
+        "about 1 min",
+        "about 1 min 20 s",
+        "about 2 min 10 s",
+        "about 15 min",
+    ]
+
+
+def test_a_running_tuning_shows_trials_done_and_time_left(live, gui, tmp_path):
+    now = [100.0]
+    turns = threading.Semaphore(0)
+    manager = StudyManager(tmp_path, lambda: FakeExecutor(turns=turns))
+    panel = TuningPanel(
+        gui,
+        live,
+        lambda *args, **kw: None,
+        workers=1,
+        lengths={"Tiny": TINY},
+        clock=lambda: now[0],
+        speed=lambda: 0.5,
+    )
+    panel.share(manager, workers=1)
+    try:
+        assert panel.start() is not None  # 4 flights of 2 s, 1.25 s each, after 8 s: 13 s
+        assert panel.status.content.endswith("(2 s flights) · about 15 s left.")
+        now[0] = 104.0
+        assert wait_for(lambda: panel.status.content.endswith("about 10 s left."))
+        turns.release()  # trial 0 lands, 10 s after the start
+        now[0] = 110.0
+        assert wait_for(lambda: panel.status.content.startswith("**Trial 1 of 4** flown"))
+        assert "· about 30 s left ·" in panel.status.content  # its own pace: 10 s a trial
+        assert panel.progress.value == 25.0
+        for _ in range(3):
+            turns.release()
+        assert wait_for(lambda: not panel.running, 60)
+    finally:
+        panel.close()
 
 
 def test_the_length_sets_the_number_of_trials():

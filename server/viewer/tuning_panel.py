@@ -8,8 +8,12 @@ four parameters of the live algorithm (Vasarhelyi or Olfati-Saber), their ranges
 the live values (:func:`param_ranges`). The study is an ordinary tuning (``TuneSpec``, run by a
 :class:`~server.studies.manager.StudyManager` on worker processes, in the background): its base
 is the live configuration as it is now, written as a preset (:func:`write_base`), flown for a
-short while (``Length.flight``) on the live seed; trial 0 is the current swarm. A line tells
-how far it is (trials flown, the best score so far against the current swarm's). When it ends,
+short while (``Length.flight``) on the live seed; trial 0 is the current swarm. Every goal
+keeps the order and the union at the current swarm's level (:data:`KEEP`). Before Start, a line
+under the length says how long the tuning will take at the speed this machine computes the
+live swarm now (:func:`plan_tuning`); while it runs, a line tells how far it is (trials flown,
+the time left at its own pace, the best score so far against the current swarm's), and a
+failure is said in words there and in a notification (:func:`failure_text`). When it ends,
 the best trial, if it beat the current swarm, restarts the live session from t = 0 with its
 parameters (and the live duration, not the short one), and a message says what changed in the
 fields' titles ("Reference speed 4 → 5.6 m/s").
@@ -32,7 +36,7 @@ import tempfile
 import threading
 import time
 import uuid
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -67,6 +71,9 @@ OVERHEAD = 1.25
 
 DEFAULT_RTF = 0.1
 """Computing time per simulated second assumed before the live swarm has measured its own."""
+
+ESTIMATE_EVERY = 2.0
+"""How often the panel refreshes, while no tuning runs, how long one would take [s]."""
 
 
 class Notify(Protocol):
@@ -271,11 +278,54 @@ def plan_trials(length: Length, flight: float, rtf: float, workers: int) -> int:
     """How many trials fit in ``length``: flights of ``flight`` simulated seconds computed at
     ``rtf`` wall seconds per simulated second (the live swarm's, :data:`DEFAULT_RTF` while it
     has none) on ``workers`` processes, after :data:`STARTUP`."""
-    if not (math.isfinite(rtf) and rtf > 0):
-        rtf = DEFAULT_RTF
-    per_trial = rtf * flight * OVERHEAD
-    fits = (length.seconds - STARTUP) * max(1, workers) / max(per_trial, 1e-3)
-    return int(min(max(fits, length.min_trials), length.max_trials))
+    return plan_tuning(length, flight, rtf, workers).trials
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A tuning's size and how long it will take: ``trials`` flights of ``flight`` simulated
+    seconds, about ``seconds`` of wall time; ``measured``: from this machine's measured
+    speed (False: :data:`DEFAULT_RTF`, a guess)."""
+
+    trials: int
+    flight: float
+    seconds: float
+    measured: bool
+
+
+def plan_tuning(length: Length, flight: float, rtf: float, workers: int) -> Plan:
+    """The trials of ``flight`` simulated seconds that fit in ``length`` when a flight's
+    simulation takes ``rtf`` wall seconds per simulated second (measured; NaN: not yet) on
+    each of ``workers`` processes, and the wall time they take: :data:`STARTUP`, then one
+    batch of ``workers`` flights after another, each :data:`OVERHEAD` times its simulation."""
+    measured = math.isfinite(rtf) and rtf > 0
+    per_trial = max((rtf if measured else DEFAULT_RTF) * flight * OVERHEAD, 1e-3)
+    workers = max(1, workers)
+    fits = (length.seconds - STARTUP) * workers / per_trial
+    trials = int(min(max(fits, length.min_trials), length.max_trials))
+    seconds = STARTUP + math.ceil(trials / workers) * per_trial
+    return Plan(trials, flight, seconds, measured)
+
+
+def time_left(plan: Plan, elapsed: float, done: int) -> float:
+    """Wall seconds a tuning of ``plan`` still needs, ``elapsed`` s after it started with
+    ``done`` trials finished: at its own pace so far once a trial has finished, else what
+    the plan has left."""
+    if done <= 0:
+        return max(0.0, plan.seconds - elapsed)
+    return elapsed / done * max(0, plan.trials - done)
+
+
+def duration_words(seconds: float) -> str:
+    """``seconds`` of wall time in words: "about 45 s", "about 1 min 10 s", "about 12 min"."""
+    fives = 5 * round(seconds / 5)
+    if fives < 60:
+        return f"about {max(5, fives)} s"
+    tens = 10 * round(seconds / 10)
+    if tens < 600:
+        minutes, rest = divmod(tens, 60)
+        return f"about {minutes} min" + (f" {rest} s" if rest else "")
+    return f"about {round(seconds / 60)} min"
 
 
 def _model_of(key: str) -> tuple[type[Any], str]:
@@ -545,6 +595,9 @@ class Job:
     goal: Goal
     base: Config
     manager: StudyManager
+    plan: Plan
+    started: float
+    """When it started, on the panel's clock [s]."""
     stopping: bool = False
 
 
@@ -558,6 +611,9 @@ class TuningPanel:
         store: the run store (its folder holds the panel's own studies); optional.
         workers: worker processes of the panel's own manager (default: all cores but one).
         lengths: the length dropdown's choices (default :data:`LENGTHS`).
+        clock: wall time [s] (default ``time.monotonic``).
+        speed: this machine's measured computing time per simulated second [s/s] (default:
+            the live swarm's own, NaN until it has flown).
     """
 
     def __init__(
@@ -569,8 +625,13 @@ class TuningPanel:
         store: Any = None,
         workers: int | None = None,
         lengths: Mapping[str, Length] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        speed: Callable[[], float] | None = None,
     ) -> None:
         self._session = session
+        self._clock = clock
+        self._speed = speed or (lambda: float(session.status()["rtf"]))
+        self._closed = threading.Event()
         self._notify = notify
         self._store = store
         self._workers = workers or max(1, (os.cpu_count() or 1) - 1)
@@ -593,14 +654,18 @@ class TuningPanel:
         self.length = gui.add_dropdown(
             "Length", list(self.lengths), hint="Roughly how long the tuning takes"
         )
+        self.estimate = gui.add_markdown("")
         self.start_button = gui.add_button("Start tuning", icon=viser.Icon.PLAYER_PLAY)
         self.stop_button = gui.add_button("Stop tuning", icon=viser.Icon.PLAYER_STOP, disabled=True)
         self.progress = gui.add_progress_bar(0.0, visible=False, animated=True)
         self.status = gui.add_markdown("No tuning yet.")
         self.goal.on_update(lambda _: self._describe())
+        self.length.on_update(lambda _: self.show_estimate())
         self.start_button.on_click(lambda event: self.start(event.client))
         self.stop_button.on_click(lambda event: self.stop(event.client))
         self._describe()
+        self.show_estimate()
+        threading.Thread(target=self._keep_estimating, name="tuning-estimate", daemon=True).start()
 
     # ------------------------------------------------------------------ where studies run
 
@@ -634,6 +699,7 @@ class TuningPanel:
         job = self._job
         if job is not None:
             self.stop()
+        self._closed.set()
         self._wake.set()
         if self._own is not None:
             self._own.close()
@@ -675,34 +741,35 @@ class TuningPanel:
         goal = self.goals[self.goal.value]
         config = self._session.config
         self._describe()  # the live algorithm may have changed since
+        plan = self.plan(config)
         try:
-            spec = self._spec(goal, config, manager)
+            spec = goal_spec(
+                goal, config, manager.root / BASES, plan.trials, plan.flight, self._workers
+            )
             study_id = manager.submit(spec)
         except (Refused, ConfigError, StudyQueueFull) as err:
             self._refuse(client, plain_message(str(err)))
             return None
-        self._job = Job(study_id, spec, goal, config, manager)
+        self._job = Job(study_id, spec, goal, config, manager, plan, self._clock())
         self._wake.clear()
         self.start_button.disabled = True
         self.stop_button.disabled = False
         self.progress.value = 0.0
         self.progress.visible = True
-        self._show(
-            f"**{goal.title}:** the current swarm flies first, then "
-            f"{spec.trials - 1} candidates ({_number(spec.overrides['sim.end_time'])} s "
-            "flights)."
-        )
+        self._show(self._starting_text(self._job, plan.seconds))
         self._thread = threading.Thread(
             target=self._follow, args=(self._job,), name="viewer-tuning", daemon=True
         )
         self._thread.start()
         return study_id
 
-    def _spec(self, goal: Goal, config: Config, manager: StudyManager) -> TuneSpec:
+    def plan(self, config: Config | None = None) -> Plan:
+        """The tuning Start would run on ``config`` (default: the live one) at the chosen
+        length, with this machine's speed as measured now."""
+        config = config or self._session.config
         length = self.lengths[self.length.value]
         flight = min(length.flight, config.sim.end_time)
-        trials = plan_trials(length, flight, self._session.status()["rtf"], self._workers)
-        return goal_spec(goal, config, manager.root / BASES, trials, flight, self._workers)
+        return plan_tuning(length, flight, self._speed(), self._workers)
 
     def stop(self, client: viser.ClientHandle | None = None) -> bool:
         """Stop the running tuning after the flights in progress (the live swarm is kept);
@@ -748,9 +815,11 @@ class TuningPanel:
         total = job.spec.trials
         done = summary["trials_done"] if summary else 0
         self.progress.value = round(100.0 * done / total, 1)
+        left = time_left(job.plan, self._clock() - job.started, done)
         if not done:
+            self._show(self._starting_text(job, left))
             return
-        text = f"**Trial {done} of {total}** flown"
+        text = f"**Trial {done} of {total}** flown · {duration_words(left)} left"
         scores = _scores(summary)
         if scores is not None:
             best, best_trial, base = scores
@@ -759,6 +828,13 @@ class TuningPanel:
             if base is not None and best_trial != 0:
                 text += f" against {base:.3g} for the current swarm"
         self._show(text + ".")
+
+    @staticmethod
+    def _starting_text(job: Job, left: float) -> str:
+        return (
+            f"**{job.goal.title}:** the current swarm flies first, then {job.spec.trials - 1} "
+            f"candidates ({_number(job.plan.flight)} s flights) · {duration_words(left)} left."
+        )
 
     def _finish(self, job: Job, entry: Entry, summary: dict[str, Any] | None) -> None:
         done = summary["trials_done"] if summary else 0
@@ -832,6 +908,32 @@ class TuningPanel:
 
     def _show(self, text: str) -> None:
         self.status.content = text
+
+    def show_estimate(self) -> None:
+        """Say, under the length, how long a tuning started now would take."""
+        self.estimate.content = self.estimate_text(self.plan())
+
+    @staticmethod
+    def estimate_text(plan: Plan) -> str:
+        """How long ``plan`` takes, in words, and what the estimate rests on."""
+        text = (
+            f"{plan.trials} test flights of {_number(plan.flight)} s: "
+            f"{duration_words(plan.seconds)}"
+        )
+        if plan.measured:
+            return text + " on this computer, at the speed the live swarm computes now."
+        return text + " (a guess: the live swarm has not flown yet to measure this computer)."
+
+    def _keep_estimating(self) -> None:
+        """Refresh the estimate every :data:`ESTIMATE_EVERY` s while no tuning runs (the
+        machine's speed changes with its load), until :meth:`close`."""
+        while not self._closed.wait(ESTIMATE_EVERY):
+            if self._job is None:
+                try:
+                    self.show_estimate()
+                except Exception:  # the viewer is going away
+                    log.debug("tuning estimate not refreshed", exc_info=True)
+                    return
 
     def _describe(self) -> None:
         self.description.content = self.describe(self.goals[self.goal.value])
