@@ -216,6 +216,9 @@ def test_safer_around_obstacles_is_refused_in_open_sky(live, gui, tmp_path):
     assert not panel.running and live.status()["generation"] == 0
     obstacle_knobs = [k for k in param_ranges(GOALS[0], live.config) if "shill" in k]
     assert obstacle_knobs == []  # nor is an obstacle setting tried without obstacles
+    restart(live, load_config("lesson_alignment_on"))  # walls only: no closest approach
+    assert panel.start() is None
+    assert "between walls" in notes[-1][1] and not panel.running
 
 
 def test_the_base_file_gives_the_live_configuration_back(tmp_path):

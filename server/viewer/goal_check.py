@@ -125,6 +125,8 @@ def check_goal(
     executor = LocalExecutor(workers, warm_up=config.model_dump(mode="json"))
     try:
         study = run_tune(spec, folder, executor)
+        if not best_trials(spec, study):
+            return GoalCheck(preset, goal, trials=trials, refused="no trial finished")
         best = best_trials(spec, study)[0]
         current = spec.config_for({"sim.end_time": check_seconds})
         tuned = spec.config_for({**best.params, "sim.end_time": check_seconds})

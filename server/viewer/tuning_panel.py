@@ -392,6 +392,12 @@ def has_obstacles(config: Config) -> bool:
     return bool(m.enabled or m.spheres_enabled or m.arena_enabled)
 
 
+def has_measured_obstacles(config: Config) -> bool:
+    """Whether ``config``'s world has obstacles whose distance the runs measure (trunks or
+    spheres; the walls of an arena are not in ``dist_obs_min``)."""
+    return bool(config.map.enabled or config.map.spheres_enabled)
+
+
 class Refused(ValueError):
     """A tuning that cannot start; the message is plain words for the presenter."""
 
@@ -456,9 +462,10 @@ def goal_spec(
     """The panel's study of ``goal`` on ``config``, its base written in ``folder``:
     :class:`Refused` when the goal does not fit the swarm (nothing to tune, no obstacles to
     keep clear of) or the swarm cannot be written down (no base is left behind then)."""
-    if goal.needs_obstacles and not has_obstacles(config):
+    if goal.needs_obstacles and not has_measured_obstacles(config):
+        where = "between walls" if config.map.arena_enabled else "in open sky"
         raise Refused(
-            f"{goal.title}: this swarm flies in open sky, with no obstacle to keep clear "
+            f"{goal.title}: this swarm flies {where}, with no trunk or sphere to keep clear "
             "of. Pick another goal, or switch the obstacles on."
         )
     base = write_base(config, folder)
