@@ -26,6 +26,7 @@ from server.viewer.tuning_panel import (
     LENGTHS,
     Length,
     Refused,
+    SpeedMeter,
     TuningPanel,
     base_data,
     duration_words,
@@ -250,13 +251,16 @@ def test_before_start_the_panel_says_how_long_at_the_measured_speed(live, gui, t
             "swarm computes now."
         )
         measured[0] = 1.5  # a loaded machine: only the 2 trials of the least fit, 83 s
-        panel.show_estimate()
+        for _ in range(15):  # the refreshes while no tuning runs
+            panel.show_estimate()
         assert panel.estimate.content.startswith("2 test flights of 20 s: about 1 min 20 s")
-        measured[0] = math.nan  # not flown yet
-        panel.show_estimate()
-        assert "a guess" in panel.estimate.content and not plain(panel.estimate.content)
     finally:
         panel.close()
+    unmeasured = TuningPanel(gui, live, lambda *args, **kw: None, speed=lambda: math.nan)
+    try:
+        assert "a guess" in unmeasured.estimate.content and not plain(unmeasured.estimate.content)
+    finally:
+        unmeasured.close()
 
 
 def test_the_plan_adds_the_start_up_and_one_batch_after_another():
@@ -269,6 +273,7 @@ def test_the_plan_adds_the_start_up_and_one_batch_after_another():
     assert not guess.measured and guess.trials == plan_trials(length, 20.0, 0.1, 1)
     assert time_left(one, 20.0, 0) == one.seconds - 20.0  # no trial yet: the plan
     assert time_left(one, 30.0, 2) == 30.0  # 15 s a trial so far, two to go
+    assert time_left(one, 30.0, 2, first=(20.0, 1)) == 20.0  # 10 s a trial after the start-up
     assert [duration_words(x) for x in (3, 44, 58, 83, 128, 900)] == [
         "about 5 s",
         "about 45 s",
@@ -298,14 +303,54 @@ def test_a_running_tuning_shows_trials_done_and_time_left(live, gui, tmp_path):
         assert panel.status.content.endswith("(2 s flights) · about 15 s left.")
         now[0] = 104.0
         assert wait_for(lambda: panel.status.content.endswith("about 10 s left."))
-        turns.release()  # trial 0 lands, 10 s after the start
         now[0] = 110.0
+        turns.release()  # trial 0 lands, 10 s after the start
         assert wait_for(lambda: panel.status.content.startswith("**Trial 1 of 4** flown"))
         assert "· about 30 s left ·" in panel.status.content  # its own pace: 10 s a trial
         assert panel.progress.value == 25.0
-        for _ in range(3):
+        now[0] = 114.0
+        turns.release()  # the second trial took 4 s: the start-up is left out now
+        assert wait_for(lambda: panel.status.content.startswith("**Trial 2 of 4** flown"))
+        assert "· about 10 s left ·" in panel.status.content  # 4 s each for the last two
+        for _ in range(2):
             turns.release()
         assert wait_for(lambda: not panel.running, 60)
+    finally:
+        panel.close()
+
+
+def test_the_speed_is_the_median_of_the_live_measurements_corrected_by_the_last_tuning():
+    readings = iter([math.nan, 0.04, 0.4, 0.05, 0.03])  # one slow batch among fast ones
+    meter = SpeedMeter(lambda: next(readings), window=4)
+    assert math.isnan(meter.rtf())  # not flown yet
+    assert [meter.rtf() for _ in range(4)] == [0.04, pytest.approx(0.22), 0.05, 0.045]
+    plan = plan_tuning(Length(60.0, 20.0, 2, 40), 20.0, 0.04, 1)  # 1 s a flight
+    meter.learn(plan, elapsed=8.0 + 10 * 2.0, done=10, workers=1)  # they took 2 s each
+    assert meter.factor == 2.0
+    meter.learn(plan, elapsed=100.0, done=1, workers=1)  # one trial: startup, not pace
+    assert meter.factor == 2.0
+
+
+def test_after_a_tuning_the_estimate_uses_how_long_its_flights_took(live, gui, tmp_path):
+    now = [0.0]
+    panel = TuningPanel(
+        gui,
+        live,
+        lambda *args, **kw: None,
+        workers=1,
+        lengths={"Tiny": TINY},
+        clock=lambda: now[0],
+        speed=lambda: 0.5,
+    )
+    panel.share(StudyManager(tmp_path, FakeExecutor), workers=1)
+    try:
+        before = panel.plan()  # 4 flights of 1.25 s after 8 s
+        assert before.seconds == 13.0
+        assert panel.start() is not None
+        now[0] = 28.0  # they took 5 s each
+        assert wait_for(lambda: not panel.running, 60)
+        assert panel.plan().seconds == 8.0 + 4 * 5.0
+        assert "about 30 s" in panel.estimate_text(panel.plan())
     finally:
         panel.close()
 

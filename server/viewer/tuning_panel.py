@@ -32,10 +32,12 @@ import logging
 import math
 import os
 import re
+import statistics
 import tempfile
 import threading
 import time
 import uuid
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,8 +112,8 @@ class Knob:
 KEEP: Mapping[str, Any] = {"order.mean": {"weight": 50.0, "margin": 0.03}, "union.min": 50.0}
 """What every goal keeps at the current swarm's level (the objective's ``keep``): each 0.01
 that the mean order falls more than 0.03 below the current swarm's, or the smallest union
-below it, costs 0.5, as much as 0.5 m/s of speed: a flock does not turn into a crowd, nor
-split, for a goal."""
+below it, costs 0.5 (in "Faster without collisions", as much as 0.5 m/s of speed): a flock
+does not turn into a crowd, nor split, for a goal."""
 
 KEEP_WORDS = (
     "minus 0.5 for every hundredth that the order falls more than 0.03 below the current "
@@ -291,6 +293,8 @@ class Plan:
     flight: float
     seconds: float
     measured: bool
+    per_trial: float = 0.0
+    """Wall time of one flight on one worker [s]."""
 
 
 def plan_tuning(length: Length, flight: float, rtf: float, workers: int) -> Plan:
@@ -304,16 +308,57 @@ def plan_tuning(length: Length, flight: float, rtf: float, workers: int) -> Plan
     fits = (length.seconds - STARTUP) * workers / per_trial
     trials = int(min(max(fits, length.min_trials), length.max_trials))
     seconds = STARTUP + math.ceil(trials / workers) * per_trial
-    return Plan(trials, flight, seconds, measured)
+    return Plan(trials, flight, seconds, measured, per_trial)
 
 
-def time_left(plan: Plan, elapsed: float, done: int) -> float:
+class SpeedMeter:
+    """This machine's computing time per simulated second [s/s], from the live swarm's
+    measurements (``read``, one batch of steps each, noisy: a factor 4 between batches on a
+    loaded machine): the median of the last ``window`` samples, times what the last tuning
+    measured of its own flights against its plan (:meth:`learn`)."""
+
+    def __init__(self, read: Callable[[], float], window: int = 15) -> None:
+        self._read = read
+        self._samples: deque[float] = deque(maxlen=window)
+        self.factor = 1.0
+
+    def sample(self) -> None:
+        """Take one measurement of the live swarm (none while it has none)."""
+        value = self._read()
+        if math.isfinite(value) and value > 0:
+            self._samples.append(value)
+
+    def rtf(self) -> float:
+        """The speed as measured now (NaN: never measured)."""
+        self.sample()
+        if not self._samples:
+            return math.nan
+        return statistics.median(self._samples) * self.factor
+
+    def learn(self, plan: Plan, elapsed: float, done: int, workers: int) -> None:
+        """Correct the speed by a tuning of ``plan`` that flew ``done`` trials in
+        ``elapsed`` wall seconds on ``workers`` processes (its flights against the plan's)."""
+        if done < 2 or not plan.measured or plan.per_trial <= 0:
+            return
+        flown = (elapsed - STARTUP) * max(1, workers) / done
+        if flown > 0:
+            self.factor *= min(max(flown / plan.per_trial, 0.25), 4.0)
+
+
+def time_left(
+    plan: Plan, elapsed: float, done: int, first: tuple[float, int] | None = None
+) -> float:
     """Wall seconds a tuning of ``plan`` still needs, ``elapsed`` s after it started with
-    ``done`` trials finished: at its own pace so far once a trial has finished, else what
-    the plan has left."""
+    ``done`` trials finished: what the plan has left before the first trial lands, then the
+    tuning's own pace: since ``first`` (elapsed seconds, trials done when trials were first
+    seen done: the start-up left out) once more have landed, else since the start."""
     if done <= 0:
         return max(0.0, plan.seconds - elapsed)
-    return elapsed / done * max(0, plan.trials - done)
+    if first is not None and done > first[1]:
+        pace = (elapsed - first[0]) / (done - first[1])
+    else:
+        pace = elapsed / done
+    return pace * max(0, plan.trials - done)
 
 
 def duration_words(seconds: float) -> str:
@@ -605,6 +650,8 @@ class Job:
     plan: Plan
     started: float
     """When it started, on the panel's clock [s]."""
+    first: tuple[float, int] | None = None
+    """Seconds after the start and trials done when trials were first seen done."""
     stopping: bool = False
 
 
@@ -637,7 +684,7 @@ class TuningPanel:
     ) -> None:
         self._session = session
         self._clock = clock
-        self._speed = speed or (lambda: float(session.status()["rtf"]))
+        self.speed = SpeedMeter(speed or (lambda: float(session.status()["rtf"])))
         self._closed = threading.Event()
         self._notify = notify
         self._store = store
@@ -776,7 +823,7 @@ class TuningPanel:
         config = config or self._session.config
         length = self.lengths[self.length.value]
         flight = min(length.flight, config.sim.end_time)
-        return plan_tuning(length, flight, self._speed(), self._workers)
+        return plan_tuning(length, flight, self.speed.rtf(), self._workers)
 
     def stop(self, client: viser.ClientHandle | None = None) -> bool:
         """Stop the running tuning after the flights in progress (the live swarm is kept);
@@ -822,7 +869,10 @@ class TuningPanel:
         total = job.spec.trials
         done = summary["trials_done"] if summary else 0
         self.progress.value = round(100.0 * done / total, 1)
-        left = time_left(job.plan, self._clock() - job.started, done)
+        elapsed = self._clock() - job.started
+        if done and job.first is None:
+            job.first = (elapsed, done)
+        left = time_left(job.plan, elapsed, done, job.first)
         if not done:
             self._show(self._starting_text(job, left))
             return
@@ -845,6 +895,7 @@ class TuningPanel:
 
     def _finish(self, job: Job, entry: Entry, summary: dict[str, Any] | None) -> None:
         done = summary["trials_done"] if summary else 0
+        self.speed.learn(job.plan, self._clock() - job.started, done, self._workers)
         if entry.state == "failed":
             text = failure_text(entry.error or "", done, job.spec.trials)
             self._end(job, text, colour="red", title="Tuning failed")
