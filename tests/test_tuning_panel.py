@@ -18,6 +18,7 @@ import viser
 
 from server.live import LiveSession
 from server.studies.manager import StudyManager
+from server.studies.objective import parse_objective
 from server.studies.spec import parse_spec
 from server.viewer.controls import config_value
 from server.viewer.tuning_panel import (
@@ -25,10 +26,15 @@ from server.viewer.tuning_panel import (
     LENGTHS,
     Length,
     Refused,
+    SpeedMeter,
     TuningPanel,
     base_data,
+    duration_words,
+    failure_text,
     param_ranges,
     plan_trials,
+    plan_tuning,
+    time_left,
     tune_spec,
     write_base,
 )
@@ -49,7 +55,8 @@ def plain(text: str) -> list[str]:
 class FakeExecutor:
     """Scores without simulating: a run's mean speed is its reference speed, so the fastest
     candidate is the best (``reverse``: the one nearest the base's ``v_ref``, trial 0). With a
-    ``gate``, every batch waits for it; ``error`` makes every batch fail."""
+    ``gate``, every batch waits for it; with ``turns``, each batch takes one of its turns;
+    ``error`` makes every batch from ``fail_from`` on fail."""
 
     workers = 1
 
@@ -57,17 +64,22 @@ class FakeExecutor:
         self,
         *,
         gate: threading.Event | None = None,
+        turns: threading.Semaphore | None = None,
         error: Exception | None = None,
+        fail_from: int = 1,
         reverse: float | None = None,
     ) -> None:
-        self.gate, self.error, self.reverse = gate, error, reverse
+        self.gate, self.turns, self.error, self.reverse = gate, turns, error, reverse
+        self.fail_from = fail_from
         self.batches = 0
 
     def run(self, configs: Sequence[dict[str, Any]]) -> Iterator[tuple[int, dict[str, Any]]]:
         self.batches += 1
         if self.gate is not None:
             assert self.gate.wait(60), "the test never opened the gate"
-        if self.error is not None:
+        if self.turns is not None:
+            assert self.turns.acquire(timeout=60), "the test gave no turn"
+        if self.error is not None and self.batches >= self.fail_from:
             raise self.error
         for index, config in enumerate(configs):
             v_ref = config["swarm"]["v_ref"]
@@ -76,7 +88,11 @@ class FakeExecutor:
                 index,
                 {
                     "status": "done",
-                    "summary": {"speed_mean": {"mean": speed}, "union": {"min": 1.0}},
+                    "summary": {
+                        "speed_mean": {"mean": speed},
+                        "order": {"mean": 0.9},
+                        "union": {"min": 1.0},
+                    },
                     "totals": {"agent_collision_steps": 0.0, "obstacle_collision_steps": 0.0},
                     "phi": {},
                     "n_agents": config["swarm"]["nb_agents"],
@@ -150,6 +166,29 @@ def test_every_goal_turns_two_to_four_settings_around_the_live_values(preset, tm
         assert spec.config_for({"sim.end_time": config.sim.end_time}) == config  # the live one
 
 
+def test_every_goal_keeps_the_order_and_the_union_of_the_current_swarm():
+    config = load_config("classroom")
+    for goal in GOALS:
+        objective = parse_objective(goal.objective(config))
+        assert set(objective.keep) >= {"order.mean", "union.min"}, goal.title
+        assert "below the current swarm's" in goal.score and not plain(goal.score)
+    faster = parse_objective(GOALS[0].objective(config))
+
+    def flown(order: float, speed: float) -> dict:
+        return {
+            "status": "done",
+            "summary": {
+                "order": {"mean": order},
+                "union": {"min": 1.0},
+                "speed_mean": {"mean": speed},
+            },
+            "totals": {"agent_collision_steps": 0.0, "obstacle_collision_steps": 0.0},
+        }
+
+    kept = faster.with_reference([flown(0.82, 3.5)])
+    assert kept.value(flown(0.24, 7.0)) < kept.value(flown(0.82, 3.5))  # a crowd scores less
+
+
 def test_goals_and_their_settings_are_described_in_words(live, gui, tmp_path):
     panel = make_panel(gui, live, StudyManager(tmp_path, InlineExecutor), [])
     assert list(panel.goals) == [
@@ -178,6 +217,9 @@ def test_safer_around_obstacles_is_refused_in_open_sky(live, gui, tmp_path):
     assert not panel.running and live.status()["generation"] == 0
     obstacle_knobs = [k for k in param_ranges(GOALS[0], live.config) if "shill" in k]
     assert obstacle_knobs == []  # nor is an obstacle setting tried without obstacles
+    restart(live, load_config("lesson_alignment_on"))  # walls only: no closest approach
+    assert panel.start() is None
+    assert "between walls" in notes[-1][1] and not panel.running
 
 
 def test_the_base_file_gives_the_live_configuration_back(tmp_path):
@@ -190,6 +232,127 @@ def test_the_base_file_gives_the_live_configuration_back(tmp_path):
     assert not plain(str(err.value))
     changed = small_config(**{"swarm.v_ref": 3.3, "realism.comm_range": 50.0})
     assert validate_config(read_preset(write_base(changed, tmp_path))) == changed
+
+
+def test_before_start_the_panel_says_how_long_at_the_measured_speed(live, gui, tmp_path):
+    measured = [0.5]  # computing seconds per simulated second, as the live swarm measures
+    panel = TuningPanel(
+        gui,
+        live,
+        lambda *args, **kw: None,
+        workers=1,
+        lengths={"About 1 minute": Length(60.0, 20.0, 2, 40)},
+        speed=lambda: measured[0],
+    )
+    try:
+        # 20 s flights at 0.5 s/s, 1.25 times that with the recording: 12.5 s each; 4 fit
+        assert panel.estimate.content == (
+            "4 test flights of 20 s: about 1 min on this computer, at the speed the live "
+            "swarm computes now."
+        )
+        measured[0] = 1.5  # a loaded machine: only the 2 trials of the least fit, 83 s
+        for _ in range(15):  # the refreshes while no tuning runs
+            panel.show_estimate()
+        assert panel.estimate.content.startswith("2 test flights of 20 s: about 1 min 20 s")
+    finally:
+        panel.close()
+    unmeasured = TuningPanel(gui, live, lambda *args, **kw: None, speed=lambda: math.nan)
+    try:
+        assert "a guess" in unmeasured.estimate.content and not plain(unmeasured.estimate.content)
+    finally:
+        unmeasured.close()
+
+
+def test_the_plan_adds_the_start_up_and_one_batch_after_another():
+    length = Length(60.0, 20.0, 2, 40)
+    one = plan_tuning(length, 20.0, 0.5, 1)
+    assert (one.trials, one.seconds, one.measured) == (4, 8.0 + 4 * 12.5, True)
+    two = plan_tuning(length, 20.0, 0.5, 2)
+    assert (two.trials, two.seconds) == (8, 8.0 + 4 * 12.5)  # twice the trials, same time
+    guess = plan_tuning(length, 20.0, math.nan, 1)
+    assert not guess.measured and guess.trials == plan_trials(length, 20.0, 0.1, 1)
+    assert time_left(one, 20.0, 0) == one.seconds - 20.0  # no trial yet: the plan
+    assert time_left(one, 30.0, 2) == 30.0  # 15 s a trial so far, two to go
+    assert time_left(one, 30.0, 2, first=(20.0, 1)) == 20.0  # 10 s a trial after the start-up
+    assert [duration_words(x) for x in (3, 44, 58, 83, 128, 900)] == [
+        "about 5 s",
+        "about 45 s",
+        "about 1 min",
+        "about 1 min 20 s",
+        "about 2 min 10 s",
+        "about 15 min",
+    ]
+
+
+def test_a_running_tuning_shows_trials_done_and_time_left(live, gui, tmp_path):
+    now = [100.0]
+    turns = threading.Semaphore(0)
+    manager = StudyManager(tmp_path, lambda: FakeExecutor(turns=turns))
+    panel = TuningPanel(
+        gui,
+        live,
+        lambda *args, **kw: None,
+        workers=1,
+        lengths={"Tiny": TINY},
+        clock=lambda: now[0],
+        speed=lambda: 0.5,
+    )
+    panel.share(manager, workers=1)
+    try:
+        assert panel.start() is not None  # 4 flights of 2 s, 1.25 s each, after 8 s: 13 s
+        assert panel.status.content.endswith("(2 s flights) · about 15 s left.")
+        now[0] = 104.0
+        assert wait_for(lambda: panel.status.content.endswith("about 10 s left."))
+        now[0] = 110.0
+        turns.release()  # trial 0 lands, 10 s after the start
+        assert wait_for(lambda: panel.status.content.startswith("**Trial 1 of 4** flown"))
+        assert "· about 30 s left ·" in panel.status.content  # its own pace: 10 s a trial
+        assert panel.progress.value == 25.0
+        now[0] = 114.0
+        turns.release()  # the second trial took 4 s: the start-up is left out now
+        assert wait_for(lambda: panel.status.content.startswith("**Trial 2 of 4** flown"))
+        assert "· about 10 s left ·" in panel.status.content  # 4 s each for the last two
+        for _ in range(2):
+            turns.release()
+        assert wait_for(lambda: not panel.running, 60)
+    finally:
+        panel.close()
+
+
+def test_the_speed_is_the_median_of_the_live_measurements_corrected_by_the_last_tuning():
+    readings = iter([math.nan, 0.04, 0.4, 0.05, 0.03])  # one slow batch among fast ones
+    meter = SpeedMeter(lambda: next(readings), window=4)
+    assert math.isnan(meter.rtf())  # not flown yet
+    assert [meter.rtf() for _ in range(4)] == [0.04, pytest.approx(0.22), 0.05, 0.045]
+    plan = plan_tuning(Length(60.0, 20.0, 2, 40), 20.0, 0.04, 1)  # 1 s a flight
+    meter.learn(plan, elapsed=8.0 + 10 * 2.0, done=10, workers=1)  # they took 2 s each
+    assert meter.factor == 2.0
+    meter.learn(plan, elapsed=100.0, done=1, workers=1)  # one trial: startup, not pace
+    assert meter.factor == 2.0
+
+
+def test_after_a_tuning_the_estimate_uses_how_long_its_flights_took(live, gui, tmp_path):
+    now = [0.0]
+    panel = TuningPanel(
+        gui,
+        live,
+        lambda *args, **kw: None,
+        workers=1,
+        lengths={"Tiny": TINY},
+        clock=lambda: now[0],
+        speed=lambda: 0.5,
+    )
+    panel.share(StudyManager(tmp_path, FakeExecutor), workers=1)
+    try:
+        before = panel.plan()  # 4 flights of 1.25 s after 8 s
+        assert before.seconds == 13.0
+        assert panel.start() is not None
+        now[0] = 28.0  # they took 5 s each
+        assert wait_for(lambda: not panel.running, 60)
+        assert panel.plan().seconds == 8.0 + 4 * 5.0
+        assert "about 30 s" in panel.estimate_text(panel.plan())
+    finally:
+        panel.close()
 
 
 def test_the_length_sets_the_number_of_trials():
@@ -283,17 +446,94 @@ def test_a_tuning_running_from_the_dashboard_is_not_doubled(live, gui, tmp_path)
     manager.close()
 
 
-def test_a_failed_tuning_shows_its_error(live, gui, tmp_path):
+def test_a_failed_tuning_says_so_in_words(live, gui, tmp_path):
     notes = []
     manager = StudyManager(tmp_path, lambda: FakeExecutor(error=RuntimeError("worker lost")))
     panel = make_panel(gui, live, manager, notes)
     assert panel.start() is not None
     assert wait_for(lambda: not panel.running, 60)
-    assert panel.status.content == "The tuning failed: RuntimeError: worker lost"
-    assert notes[-1] == ("Tuning failed", "The tuning failed: RuntimeError: worker lost")
+    assert panel.status.content == "Tuning could not start: worker lost."
+    assert notes[-1] == ("Tuning failed", "Tuning could not start: worker lost.")
     assert live.status()["generation"] == 0
     assert panel.start() is not None  # a new tuning may start
     assert wait_for(lambda: not panel.running, 60)
+
+
+CMAES_MISSING = (
+    "Tuning could not start: the CMA-ES sampler needs the 'cmaes' package (pip install cmaes)."
+)
+
+
+def test_a_missing_package_is_said_in_the_status_and_a_notification(live, gui, tmp_path):
+    notes = []
+    missing = ModuleNotFoundError("No module named 'cmaes'", name="cmaes")  # a fresh install
+    manager = StudyManager(tmp_path, lambda: FakeExecutor(error=missing))
+    panel = make_panel(gui, live, manager, notes)
+    assert panel.start() is not None
+    assert wait_for(lambda: not panel.running, 60)
+    assert panel.status.content == CMAES_MISSING and panel.status.visible
+    assert notes[-1] == ("Tuning failed", CMAES_MISSING)
+    assert not panel.start_button.disabled and not panel.progress.visible
+
+
+def test_a_tuning_failing_halfway_says_how_far_it_got(live, gui, tmp_path):
+    notes = []
+    broken = FakeExecutor(error=MemoryError(), fail_from=2)  # trial 0 flies, then it fails
+    panel = make_panel(gui, live, StudyManager(tmp_path, lambda: broken), notes)
+    assert panel.start() is not None
+    assert wait_for(lambda: not panel.running, 60)
+    assert panel.status.content == (
+        "The tuning stopped after 1 of 4 trials: the computer ran out of memory (try the "
+        "shorter length, or fewer drones)."
+    )
+
+
+def test_a_tuning_that_fails_as_it_starts_says_so_in_words(live, gui, tmp_path):
+    class ReadOnly(StudyManager):
+        def submit(self, spec):
+            raise PermissionError(13, "Permission denied", str(self.root / "x"))
+
+    notes = []
+    panel = make_panel(gui, live, ReadOnly(tmp_path, FakeExecutor), notes)
+    assert panel.start() is None and not panel.running
+    expected = "Tuning could not start: the folder of the tunings cannot be written."
+    assert panel.status.content == expected and notes[-1] == ("Tuning failed", expected)
+
+    def no_optuna():
+        raise ModuleNotFoundError("No module named 'optuna'", name="optuna")
+
+    panel.manager = no_optuna
+    assert panel.start() is None
+    assert panel.status.content == (
+        "Tuning could not start: tuning needs the 'optuna' package (pip install optuna)."
+    )
+
+
+@pytest.mark.parametrize(
+    ("error", "words"),
+    [
+        (ModuleNotFoundError("No module named 'cmaes'"), CMAES_MISSING),
+        ("ModuleNotFoundError: No module named 'cmaes'", CMAES_MISSING),  # a study's error
+        (
+            "ImportError: No module named 'ray.util'",
+            "Tuning could not start: a Ray cluster needs the 'ray' package (pip install ray).",
+        ),
+        (
+            "BrokenProcessPool: A process in the process pool was terminated abruptly",
+            "Tuning could not start: a worker process stopped unexpectedly (the computer may "
+            "be short of memory).",
+        ),
+        (OSError(28, "No space left on device"), "Tuning could not start: the disk is full."),
+        (KeyError(), "Tuning could not start: an unexpected error (KeyError)."),
+        (
+            ValueError("swarm.v_ref: Input should be greater than 0"),
+            "Tuning could not start: Reference speed: Input should be greater than 0.",
+        ),
+    ],
+)
+def test_failures_are_mapped_to_plain_sentences(error, words):
+    assert failure_text(error) == words
+    assert not plain(words.replace("pip install", ""))
 
 
 def test_on_its_own_the_panel_runs_worker_processes_beside_the_store(live, gui, tmp_path):

@@ -8,8 +8,12 @@ four parameters of the live algorithm (Vasarhelyi or Olfati-Saber), their ranges
 the live values (:func:`param_ranges`). The study is an ordinary tuning (``TuneSpec``, run by a
 :class:`~server.studies.manager.StudyManager` on worker processes, in the background): its base
 is the live configuration as it is now, written as a preset (:func:`write_base`), flown for a
-short while (``Length.flight``) on the live seed; trial 0 is the current swarm. A line tells
-how far it is (trials flown, the best score so far against the current swarm's). When it ends,
+short while (``Length.flight``) on the live seed; trial 0 is the current swarm. Every goal
+keeps the order and the union at the current swarm's level (:data:`KEEP`). Before Start, a line
+under the length says how long the tuning will take at the speed this machine computes the
+live swarm now (:func:`plan_tuning`); while it runs, a line tells how far it is (trials flown,
+the time left at its own pace, the best score so far against the current swarm's), and a
+failure is said in words there and in a notification (:func:`failure_text`). When it ends,
 the best trial, if it beat the current swarm, restarts the live session from t = 0 with its
 parameters (and the live duration, not the short one), and a message says what changed in the
 fields' titles ("Reference speed 4 → 5.6 m/s").
@@ -27,12 +31,15 @@ import json
 import logging
 import math
 import os
+import re
+import statistics
 import tempfile
 import threading
 import time
 import uuid
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -67,6 +74,9 @@ OVERHEAD = 1.25
 DEFAULT_RTF = 0.1
 """Computing time per simulated second assumed before the live swarm has measured its own."""
 
+ESTIMATE_EVERY = 2.0
+"""How often the panel refreshes, while no tuning runs, how long one would take [s]."""
+
 
 class Notify(Protocol):
     """``Viewer.notify``: a message to one browser (None: every browser)."""
@@ -99,35 +109,67 @@ class Knob:
     obstacles: bool = False
 
 
+KEEP: Mapping[str, Any] = {"order.mean": {"weight": 50.0, "margin": 0.03}, "union.min": 50.0}
+"""What every goal keeps at the current swarm's level (the objective's ``keep``): each 0.01
+that the mean order falls more than 0.03 below the current swarm's, or the smallest union
+below it, costs 0.5 (in "Faster without collisions", as much as 0.5 m/s of speed): a flock
+does not turn into a crowd, nor split, for a goal."""
+
+KEEP_WORDS = (
+    "minus 0.5 for every hundredth that the order falls more than 0.03 below the current "
+    "swarm's, or the union (the swarm in one piece) below it"
+)
+
+
+@dataclass(frozen=True)
+class Aim:
+    """What a goal is after, as one summary ``key`` that should get ``better`` ("higher" or
+    "lower"), named ``words`` with its ``unit``."""
+
+    key: str
+    better: str
+    words: str
+    unit: str = ""
+
+    def improved(self, before: float, after: float) -> bool:
+        """Whether ``after`` is better than ``before``."""
+        return after > before if self.better == "higher" else after < before
+
+
 @dataclass(frozen=True)
 class Goal:
     """A plain-language goal: a weighted objective and the knobs it turns.
 
     ``weights`` maps summary keys (``series.stat``, ``totals.name``) to weights; the collision
     totals count steps, so their weights are per simulated second and scaled by ``sim.dt``.
-    ``knobs`` are the knobs of every algorithm, then ``by_algorithm``'s of the live one.
+    ``keep`` (:data:`KEEP`) holds those keys at the current swarm's level; ``aim`` is what
+    the goal is after, in one number. ``knobs`` are the knobs of every algorithm, then
+    ``by_algorithm``'s of the live one.
     """
 
     title: str
     description: str
     score: str
     weights: Mapping[str, float]
+    aim: Aim
     knobs: tuple[Knob, ...] = ()
     by_algorithm: Mapping[str, tuple[Knob, ...]] | None = None
     needs_obstacles: bool = False
+    keep: Mapping[str, Any] = field(default_factory=lambda: dict(KEEP))
 
     def knobs_for(self, algorithm: str) -> tuple[Knob, ...]:
         """The knobs this goal turns for ``algorithm``."""
         return self.knobs + tuple((self.by_algorithm or {}).get(algorithm, ()))
 
     def objective(self, config: Config) -> dict[str, Any]:
-        """The weighted objective of ``config`` (collision steps weighted per second)."""
+        """The weighted objective of ``config`` (collision steps weighted per second),
+        keeping order and union at the current swarm's level."""
         dt = config.sim.dt
         weights = {
             key: weight * dt if key.endswith("_collision_steps") else weight
             for key, weight in self.weights.items()
         }
-        return {"name": "viewer goal", "weights": weights}
+        return {"name": "viewer goal", "weights": weights, "keep": dict(self.keep)}
 
 
 THIRD = 1 / 3
@@ -137,13 +179,14 @@ GOALS: tuple[Goal, ...] = (
         "Faster without collisions",
         "Fly faster, with no drone touching another or an obstacle and the swarm in one piece.",
         "mean speed in m/s, plus 2 when the swarm stays in one piece, minus 1 for every "
-        "second two drones touch (or a drone touches an obstacle)",
+        f"second two drones touch (or a drone touches an obstacle), {KEEP_WORDS}",
         {
             "speed_mean.mean": 1.0,
             "union.min": 2.0,
             "totals.agent_collision_steps": -1.0,
             "totals.obstacle_collision_steps": -1.0,
         },
+        Aim("speed_mean.mean", "higher", "mean speed", "m/s"),
         knobs=(Knob("swarm.v_ref", 0.8, 1.8, log=False, cap="swarm.max_v"),),
         by_algorithm={
             "vasarhelyi": (
@@ -162,12 +205,13 @@ GOALS: tuple[Goal, ...] = (
         "Tighter and orderly",
         "Fly closer together, all in the same direction, without touching.",
         "10 times the order (1: every drone flies the same way), minus 0.2 per metre between "
-        "nearest neighbours, minus 1 for every second two drones touch",
+        f"nearest neighbours, minus 1 for every second two drones touch, {KEEP_WORDS}",
         {
             "order.mean": 10.0,
             "dist_nn_mean.mean": -0.2,
             "totals.agent_collision_steps": -1.0,
         },
+        Aim("dist_nn_mean.mean", "lower", "distance to the nearest neighbour", "m"),
         knobs=(Knob("swarm.d_ref", 0.5, 1.2, log=False),),
         by_algorithm={
             "vasarhelyi": (
@@ -186,26 +230,29 @@ GOALS: tuple[Goal, ...] = (
         "Safer around obstacles",
         "Keep well clear of the obstacles while still moving on.",
         "0.5 per metre of the closest approach to an obstacle, plus 0.5 per m/s of mean "
-        "speed, minus 5 for every second a drone touches an obstacle",
+        "speed, minus 5 for every second a drone touches an obstacle, minus 5 per m/s that "
+        f"the mean speed falls more than 0.2 m/s below the current swarm's, {KEEP_WORDS}",
         {
             "dist_obs_min.min": 0.5,
             "speed_mean.mean": 0.5,
             "totals.obstacle_collision_steps": -5.0,
         },
-        by_algorithm={
+        Aim("dist_obs_min.min", "higher", "closest approach to an obstacle", "m"),
+        by_algorithm={  # the margin, and the push away, never below the live ones
             "vasarhelyi": (
-                Knob("vasarhelyi.r0_shill", 0.5, 3.0),
-                Knob("vasarhelyi.v_shill", 0.5, 2.0),
+                Knob("vasarhelyi.r0_shill", 1.0, 3.0),
+                Knob("vasarhelyi.v_shill", 1.0, 2.0),
                 Knob("vasarhelyi.p_shill", 0.5, 2.0),
                 Knob("vasarhelyi.a_shill", 0.5, 2.0),
             ),
             "olfati_saber": (
-                Knob("olfati_saber.r0", 0.5, 2.0),
-                Knob("olfati_saber.c_pm_obs", THIRD, 3.0),
+                Knob("olfati_saber.r0", 1.0, 2.0),
+                Knob("olfati_saber.c_pm_obs", 1.0, 3.0),
                 Knob("olfati_saber.lambda_", 0.5, 2.0),
             ),
         },
         needs_obstacles=True,
+        keep={**KEEP, "speed_mean.mean": {"weight": 5.0, "margin": 0.2}},  # no halt in a clearing
     ),
 )
 """The goals of the dropdown, in order."""
@@ -233,11 +280,97 @@ def plan_trials(length: Length, flight: float, rtf: float, workers: int) -> int:
     """How many trials fit in ``length``: flights of ``flight`` simulated seconds computed at
     ``rtf`` wall seconds per simulated second (the live swarm's, :data:`DEFAULT_RTF` while it
     has none) on ``workers`` processes, after :data:`STARTUP`."""
-    if not (math.isfinite(rtf) and rtf > 0):
-        rtf = DEFAULT_RTF
-    per_trial = rtf * flight * OVERHEAD
-    fits = (length.seconds - STARTUP) * max(1, workers) / max(per_trial, 1e-3)
-    return int(min(max(fits, length.min_trials), length.max_trials))
+    return plan_tuning(length, flight, rtf, workers).trials
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A tuning's size and how long it will take: ``trials`` flights of ``flight`` simulated
+    seconds, about ``seconds`` of wall time; ``measured``: from this machine's measured
+    speed (False: :data:`DEFAULT_RTF`, a guess)."""
+
+    trials: int
+    flight: float
+    seconds: float
+    measured: bool
+    per_trial: float = 0.0
+    """Wall time of one flight on one worker [s]."""
+
+
+def plan_tuning(length: Length, flight: float, rtf: float, workers: int) -> Plan:
+    """The trials of ``flight`` simulated seconds that fit in ``length`` when a flight's
+    simulation takes ``rtf`` wall seconds per simulated second (measured; NaN: not yet) on
+    each of ``workers`` processes, and the wall time they take: :data:`STARTUP`, then one
+    batch of ``workers`` flights after another, each :data:`OVERHEAD` times its simulation."""
+    measured = math.isfinite(rtf) and rtf > 0
+    per_trial = max((rtf if measured else DEFAULT_RTF) * flight * OVERHEAD, 1e-3)
+    workers = max(1, workers)
+    fits = (length.seconds - STARTUP) * workers / per_trial
+    trials = int(min(max(fits, length.min_trials), length.max_trials))
+    seconds = STARTUP + math.ceil(trials / workers) * per_trial
+    return Plan(trials, flight, seconds, measured, per_trial)
+
+
+class SpeedMeter:
+    """This machine's computing time per simulated second [s/s], from the live swarm's
+    measurements (``read``, one batch of steps each, noisy: a factor 4 between batches on a
+    loaded machine): the median of the last ``window`` samples, times what the last tuning
+    measured of its own flights against its plan (:meth:`learn`)."""
+
+    def __init__(self, read: Callable[[], float], window: int = 15) -> None:
+        self._read = read
+        self._samples: deque[float] = deque(maxlen=window)
+        self.factor = 1.0
+
+    def sample(self) -> None:
+        """Take one measurement of the live swarm (none while it has none)."""
+        value = self._read()
+        if math.isfinite(value) and value > 0:
+            self._samples.append(value)
+
+    def rtf(self) -> float:
+        """The speed as measured now (NaN: never measured)."""
+        self.sample()
+        if not self._samples:
+            return math.nan
+        return statistics.median(self._samples) * self.factor
+
+    def learn(self, plan: Plan, elapsed: float, done: int, workers: int) -> None:
+        """Correct the speed by a tuning of ``plan`` that flew ``done`` trials in
+        ``elapsed`` wall seconds on ``workers`` processes (its flights against the plan's)."""
+        if done < 2 or not plan.measured or plan.per_trial <= 0:
+            return
+        flown = (elapsed - STARTUP) * max(1, workers) / done
+        if flown > 0:
+            self.factor *= min(max(flown / plan.per_trial, 0.25), 4.0)
+
+
+def time_left(
+    plan: Plan, elapsed: float, done: int, first: tuple[float, int] | None = None
+) -> float:
+    """Wall seconds a tuning of ``plan`` still needs, ``elapsed`` s after it started with
+    ``done`` trials finished: what the plan has left before the first trial lands, then the
+    tuning's own pace: since ``first`` (elapsed seconds, trials done when trials were first
+    seen done: the start-up left out) once more have landed, else since the start."""
+    if done <= 0:
+        return max(0.0, plan.seconds - elapsed)
+    if first is not None and done > first[1]:
+        pace = (elapsed - first[0]) / (done - first[1])
+    else:
+        pace = elapsed / done
+    return pace * max(0, plan.trials - done)
+
+
+def duration_words(seconds: float) -> str:
+    """``seconds`` of wall time in words: "about 45 s", "about 1 min 10 s", "about 12 min"."""
+    fives = 5 * round(seconds / 5)
+    if fives < 60:
+        return f"about {max(5, fives)} s"
+    tens = 10 * round(seconds / 10)
+    if tens < 600:
+        minutes, rest = divmod(tens, 60)
+        return f"about {minutes} min" + (f" {rest} s" if rest else "")
+    return f"about {round(seconds / 60)} min"
 
 
 def _model_of(key: str) -> tuple[type[Any], str]:
@@ -304,6 +437,12 @@ def has_obstacles(config: Config) -> bool:
     return bool(m.enabled or m.spheres_enabled or m.arena_enabled)
 
 
+def has_measured_obstacles(config: Config) -> bool:
+    """Whether ``config``'s world has obstacles whose distance the runs measure (trunks or
+    spheres; the walls of an arena are not in ``dist_obs_min``)."""
+    return bool(config.map.enabled or config.map.spheres_enabled)
+
+
 class Refused(ValueError):
     """A tuning that cannot start; the message is plain words for the presenter."""
 
@@ -362,6 +501,26 @@ def write_base(config: Config, folder: Path) -> Path:
     return path
 
 
+def goal_spec(
+    goal: Goal, config: Config, folder: Path, trials: int, flight: float, batch: int
+) -> TuneSpec:
+    """The panel's study of ``goal`` on ``config``, its base written in ``folder``:
+    :class:`Refused` when the goal does not fit the swarm (nothing to tune, no obstacles to
+    keep clear of) or the swarm cannot be written down (no base is left behind then)."""
+    if goal.needs_obstacles and not has_measured_obstacles(config):
+        where = "between walls" if config.map.arena_enabled else "in open sky"
+        raise Refused(
+            f"{goal.title}: this swarm flies {where}, with no trunk or sphere to keep clear "
+            "of. Pick another goal, or switch the obstacles on."
+        )
+    base = write_base(config, folder)
+    try:
+        return tune_spec(goal, config, base, trials, flight, batch)
+    except (ConfigError, Refused):
+        base.unlink(missing_ok=True)
+        raise
+
+
 def tune_spec(
     goal: Goal, config: Config, base: Path, trials: int, flight: float, batch: int
 ) -> TuneSpec:
@@ -404,6 +563,78 @@ def _number(value: Any) -> str:
 
 
 # --------------------------------------------------------------------------------------------
+# Failures in words
+
+
+PACKAGES: Mapping[str, str] = {
+    "cmaes": "the CMA-ES sampler",
+    "optuna": "tuning",
+    "ray": "a Ray cluster",
+    "scipy": "the order parameters",
+    "numba": "the simulation engine",
+}
+"""What needs each package a tuning imports (a module's top-level name) [words]."""
+
+_MISSING_MODULE = re.compile(r"No module named '([\w.]+)'")
+
+
+@dataclass(frozen=True)
+class Failure:
+    """An exception as the panel reads it: the type's ``kind`` (``"ModuleNotFoundError"``)
+    and its ``message``, from the exception or from ``"Kind: message"`` (a study's error)."""
+
+    kind: str
+    message: str
+
+    @classmethod
+    def of(cls, error: BaseException | str) -> Failure:
+        """The failure of an exception, or of its ``"Kind: message"`` text."""
+        if isinstance(error, BaseException):
+            return cls(type(error).__name__, str(error))
+        kind, sep, message = error.partition(": ")
+        if sep and kind.isidentifier():
+            return cls(kind, message)
+        return cls("", error)
+
+    def missing_module(self) -> str | None:
+        """The top-level name of the module that could not be imported, or None."""
+        match = _MISSING_MODULE.search(self.message)
+        if self.kind not in ("ModuleNotFoundError", "ImportError") or match is None:
+            return None
+        return match.group(1).split(".")[0]
+
+
+def what_went_wrong(failure: Failure) -> str:
+    """The cause of ``failure`` in plain words, with what to do where there is something."""
+    module = failure.missing_module()
+    if module is not None:
+        needs = PACKAGES.get(module, "the tuning")
+        return f"{needs} needs the '{module}' package (pip install {module})"
+    if failure.kind == "MemoryError":
+        return "the computer ran out of memory (try the shorter length, or fewer drones)"
+    if failure.kind == "BrokenProcessPool":
+        return "a worker process stopped unexpectedly (the computer may be short of memory)"
+    if "No space left on device" in failure.message:
+        return "the disk is full"
+    if failure.kind == "PermissionError":
+        return "the folder of the tunings cannot be written"
+    if not failure.message:
+        return f"an unexpected error ({failure.kind or 'no message'})"
+    return plain_message(failure.message)
+
+
+def failure_text(error: BaseException | str, done: int = 0, total: int = 0) -> str:
+    """A failed tuning in one sentence: "Tuning could not start: ..." before any trial
+    finished, else "The tuning stopped after ``done`` of ``total`` trials: ..."."""
+    head = (
+        "Tuning could not start"
+        if done == 0
+        else f"The tuning stopped after {done} of {total} trials"
+    )
+    return f"{head}: {what_went_wrong(Failure.of(error))}."
+
+
+# --------------------------------------------------------------------------------------------
 # The panel
 
 
@@ -416,6 +647,11 @@ class Job:
     goal: Goal
     base: Config
     manager: StudyManager
+    plan: Plan
+    started: float
+    """When it started, on the panel's clock [s]."""
+    first: tuple[float, int] | None = None
+    """Seconds after the start and trials done when trials were first seen done."""
     stopping: bool = False
 
 
@@ -429,6 +665,9 @@ class TuningPanel:
         store: the run store (its folder holds the panel's own studies); optional.
         workers: worker processes of the panel's own manager (default: all cores but one).
         lengths: the length dropdown's choices (default :data:`LENGTHS`).
+        clock: wall time [s] (default ``time.monotonic``).
+        speed: this machine's measured computing time per simulated second [s/s] (default:
+            the live swarm's own, NaN until it has flown).
     """
 
     def __init__(
@@ -440,8 +679,13 @@ class TuningPanel:
         store: Any = None,
         workers: int | None = None,
         lengths: Mapping[str, Length] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        speed: Callable[[], float] | None = None,
     ) -> None:
         self._session = session
+        self._clock = clock
+        self.speed = SpeedMeter(speed or (lambda: float(session.status()["rtf"])))
+        self._closed = threading.Event()
         self._notify = notify
         self._store = store
         self._workers = workers or max(1, (os.cpu_count() or 1) - 1)
@@ -464,14 +708,18 @@ class TuningPanel:
         self.length = gui.add_dropdown(
             "Length", list(self.lengths), hint="Roughly how long the tuning takes"
         )
+        self.estimate = gui.add_markdown("")
         self.start_button = gui.add_button("Start tuning", icon=viser.Icon.PLAYER_PLAY)
         self.stop_button = gui.add_button("Stop tuning", icon=viser.Icon.PLAYER_STOP, disabled=True)
         self.progress = gui.add_progress_bar(0.0, visible=False, animated=True)
         self.status = gui.add_markdown("No tuning yet.")
         self.goal.on_update(lambda _: self._describe())
+        self.length.on_update(lambda _: self.show_estimate())
         self.start_button.on_click(lambda event: self.start(event.client))
         self.stop_button.on_click(lambda event: self.stop(event.client))
         self._describe()
+        self.show_estimate()
+        threading.Thread(target=self._keep_estimating, name="tuning-estimate", daemon=True).start()
 
     # ------------------------------------------------------------------ where studies run
 
@@ -505,6 +753,7 @@ class TuningPanel:
         job = self._job
         if job is not None:
             self.stop()
+        self._closed.set()
         self._wake.set()
         if self._own is not None:
             self._own.close()
@@ -520,64 +769,61 @@ class TuningPanel:
 
     def start(self, client: viser.ClientHandle | None = None) -> str | None:
         """Start a tuning of the chosen goal and length; its study id (None: refused, the
-        reason shown to ``client``)."""
+        reason shown to ``client``, or failed, said in the status and to every browser)."""
         with self._lock:
             if self._job is not None:
                 self._refuse(client, "A tuning is already running: wait for it, or press Stop.")
                 return None
-            manager = self.manager()
-            if any(s["state"] in ("queued", "running") for s in manager.list()):
-                self._refuse(
-                    client,
-                    "A tuning started from the dashboard is running: wait for it, or stop it "
-                    "on the Studies page.",
-                )
-                return None
-            goal = self.goals[self.goal.value]
-            config = self._session.config
-            self._describe()  # the live algorithm may have changed since
             try:
-                spec = self._spec(goal, config, manager)
-            except (Refused, ConfigError) as err:
-                self._refuse(client, plain_message(str(err)))
+                return self._start(client)
+            except Exception as err:  # a missing package, the folder...: said where one looks
+                self._fail(err)
                 return None
-            try:
-                study_id = manager.submit(spec)
-            except RuntimeError as err:  # the queue is full
-                self._refuse(client, plain_message(str(err)))
-                return None
-            self._job = Job(study_id, spec, goal, config, manager)
-            self._wake.clear()
-            self.start_button.disabled = True
-            self.stop_button.disabled = False
-            self.progress.value = 0.0
-            self.progress.visible = True
-            self._show(
-                f"**{goal.title}:** the current swarm flies first, then "
-                f"{spec.trials - 1} candidates ({_number(spec.overrides['sim.end_time'])} s "
-                "flights)."
-            )
-            self._thread = threading.Thread(
-                target=self._follow, args=(self._job,), name="viewer-tuning", daemon=True
-            )
-            self._thread.start()
-            return study_id
 
-    def _spec(self, goal: Goal, config: Config, manager: StudyManager) -> TuneSpec:
-        if goal.needs_obstacles and not has_obstacles(config):
-            raise Refused(
-                f"{goal.title}: this swarm flies in open sky, with no obstacle to keep clear "
-                "of. Pick another goal, or switch the obstacles on."
+    def _start(self, client: viser.ClientHandle | None) -> str | None:
+        """:meth:`start` under the lock; refusals are shown here, failures raised."""
+        manager = self.manager()
+        from server.studies.manager import StudyQueueFull  # optuna, once a tuning starts
+
+        if any(s["state"] in ("queued", "running") for s in manager.list()):
+            self._refuse(
+                client,
+                "A tuning started from the dashboard is running: wait for it, or stop it "
+                "on the Studies page.",
             )
+            return None
+        goal = self.goals[self.goal.value]
+        config = self._session.config
+        self._describe()  # the live algorithm may have changed since
+        plan = self.plan(config)
+        try:
+            spec = goal_spec(
+                goal, config, manager.root / BASES, plan.trials, plan.flight, self._workers
+            )
+            study_id = manager.submit(spec)
+        except (Refused, ConfigError, StudyQueueFull) as err:
+            self._refuse(client, plain_message(str(err)))
+            return None
+        self._job = Job(study_id, spec, goal, config, manager, plan, self._clock())
+        self._wake.clear()
+        self.start_button.disabled = True
+        self.stop_button.disabled = False
+        self.progress.value = 0.0
+        self.progress.visible = True
+        self._show(self._starting_text(self._job, plan.seconds))
+        self._thread = threading.Thread(
+            target=self._follow, args=(self._job,), name="viewer-tuning", daemon=True
+        )
+        self._thread.start()
+        return study_id
+
+    def plan(self, config: Config | None = None) -> Plan:
+        """The tuning Start would run on ``config`` (default: the live one) at the chosen
+        length, with this machine's speed as measured now."""
+        config = config or self._session.config
         length = self.lengths[self.length.value]
         flight = min(length.flight, config.sim.end_time)
-        trials = plan_trials(length, flight, self._session.status()["rtf"], self._workers)
-        base = write_base(config, manager.root / BASES)
-        try:
-            return tune_spec(goal, config, base, trials, flight, self._workers)
-        except (ConfigError, Refused):
-            base.unlink(missing_ok=True)
-            raise
+        return plan_tuning(length, flight, self.speed.rtf(), self._workers)
 
     def stop(self, client: viser.ClientHandle | None = None) -> bool:
         """Stop the running tuning after the flights in progress (the live swarm is kept);
@@ -617,15 +863,20 @@ class TuningPanel:
                     self._wake.clear()
         except Exception as err:  # the panel must say so, never hang on "running"
             log.exception("viewer tuning failed")
-            self._end(job, f"The tuning failed: {plain_message(str(err))}", colour="red")
+            self._end(job, failure_text(err), colour="red", title="Tuning failed")
 
     def _show_progress(self, job: Job, summary: dict[str, Any] | None) -> None:
         total = job.spec.trials
         done = summary["trials_done"] if summary else 0
         self.progress.value = round(100.0 * done / total, 1)
+        elapsed = self._clock() - job.started
+        if done and job.first is None:
+            job.first = (elapsed, done)
+        left = time_left(job.plan, elapsed, done, job.first)
         if not done:
+            self._show(self._starting_text(job, left))
             return
-        text = f"**Trial {done} of {total}** flown"
+        text = f"**Trial {done} of {total}** flown · {duration_words(left)} left"
         scores = _scores(summary)
         if scores is not None:
             best, best_trial, base = scores
@@ -635,11 +886,19 @@ class TuningPanel:
                 text += f" against {base:.3g} for the current swarm"
         self._show(text + ".")
 
+    @staticmethod
+    def _starting_text(job: Job, left: float) -> str:
+        return (
+            f"**{job.goal.title}:** the current swarm flies first, then {job.spec.trials - 1} "
+            f"candidates ({_number(job.plan.flight)} s flights) · {duration_words(left)} left."
+        )
+
     def _finish(self, job: Job, entry: Entry, summary: dict[str, Any] | None) -> None:
         done = summary["trials_done"] if summary else 0
+        self.speed.learn(job.plan, self._clock() - job.started, done, self._workers)
         if entry.state == "failed":
-            error = plain_message(entry.error or "unknown error")
-            self._end(job, f"The tuning failed: {error}", colour="red", title="Tuning failed")
+            text = failure_text(entry.error or "", done, job.spec.trials)
+            self._end(job, text, colour="red", title="Tuning failed")
             return
         if entry.state != "done" or job.stopping:  # Stop during the last flights, too
             self._end(
@@ -695,11 +954,44 @@ class TuningPanel:
 
     # ------------------------------------------------------------------ text
 
+    def _fail(self, error: Exception) -> None:
+        """A tuning that failed as it started: in words in the status and to every browser."""
+        log.error("viewer tuning could not start", exc_info=error)
+        message = failure_text(error)
+        self._show(message)
+        self._notify(None, message, title="Tuning failed", colour="red")
+
     def _refuse(self, client: viser.ClientHandle | None, message: str) -> None:
         self._notify(client, message, title="Refused", colour="red")
 
     def _show(self, text: str) -> None:
         self.status.content = text
+
+    def show_estimate(self) -> None:
+        """Say, under the length, how long a tuning started now would take."""
+        self.estimate.content = self.estimate_text(self.plan())
+
+    @staticmethod
+    def estimate_text(plan: Plan) -> str:
+        """How long ``plan`` takes, in words, and what the estimate rests on."""
+        text = (
+            f"{plan.trials} test flights of {_number(plan.flight)} s: "
+            f"{duration_words(plan.seconds)}"
+        )
+        if plan.measured:
+            return text + " on this computer, at the speed the live swarm computes now."
+        return text + " (a guess: the live swarm has not flown yet to measure this computer)."
+
+    def _keep_estimating(self) -> None:
+        """Refresh the estimate every :data:`ESTIMATE_EVERY` s while no tuning runs (the
+        machine's speed changes with its load), until :meth:`close`."""
+        while not self._closed.wait(ESTIMATE_EVERY):
+            if self._job is None:
+                try:
+                    self.show_estimate()
+                except Exception:  # the viewer is going away
+                    log.debug("tuning estimate not refreshed", exc_info=True)
+                    return
 
     def _describe(self) -> None:
         self.description.content = self.describe(self.goals[self.goal.value])
