@@ -295,9 +295,11 @@ def test_the_dashboard_starts_a_study_and_shows_it_live(dashboard_url, tmp_path)
         note = page.locator("#best-run-note").inner_text()
         assert "replays in the viewer" in note and "the run's page" in note
         page.screenshot(path=str(tmp_path / "studies_best.png"), full_page=True)
-        page.click("#best-run-page")
+        page.click("#best-run-page")  # the run's page replaces the study's (its status too)
+        page.wait_for_function(
+            "document.querySelector('main').innerText.includes('best of study')", timeout=60_000
+        )
         page.wait_for_selector(".status.done", timeout=60_000)
-        assert "best of study" in page.inner_text("main")
         page.goto(f"{dashboard_url}#/studies")
         page.wait_for_selector("#studies tbody tr")
         assert "Dashboard study" in page.locator("#studies").inner_text()
