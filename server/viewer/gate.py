@@ -46,11 +46,15 @@ from server.access import (
     carries_credential,
     trade_for_cookie,
 )
+from server.viewer.join_page import WRONG_CODE, join_page, too_many
 
 log = logging.getLogger(__name__)
 
 CLIENT_BUILD = Path(viser.__file__).parent / "client" / "build"
 """viser's self-contained browser client (index.html with its scripts inlined)."""
+
+JOIN_PATHS = frozenset({"/", "/index.html"})
+"""The paths of the viewer's page, where a browser without a credential gets the join page."""
 
 MAX_MESSAGE_BYTES = 50 * 1024 * 1024
 """Largest websocket message relayed (viser's own limit)."""
@@ -228,22 +232,62 @@ class ViewerGate:
         query = _query(request)
         client = _address(connection)
         websocket = headers.get("upgrade", "").lower() == "websocket"
+        path = urlsplit(request.path).path
         if not websocket and carries_credential(query):
-            trade = trade_for_cookie(self.policy, urlsplit(request.path).path, query, client)
+            trade = trade_for_cookie(self.policy, path, query, client)
             if trade.set_cookie is None:
-                return _refusal(connection, trade.refused)
+                return self._refuse_page(connection, request, trade.refused)
             response = _text(connection, 303, "")
             response.headers["Location"] = trade.location
             response.headers["Set-Cookie"] = trade.set_cookie
             return response
         decision = self.decide(request, client)
         if not decision.allowed:
-            return _refusal(connection, decision)
+            if websocket:
+                return _refusal(connection, decision)
+            return self._refuse_page(connection, request, decision)
         if websocket:
             if not self.policy.origin_allowed(headers.get("origin"), host):
                 return _text(connection, 403, "cross-site connection refused (foreign Origin)")
             return None
         return self._page(connection, request, "gzip" in headers.get("accept-encoding", ""))
+
+    def _refuse_page(
+        self, connection: ServerConnection, request: Request, decision: Decision
+    ) -> Response:
+        """The answer to a refused page request: the join page (with why it came again) for
+        the viewer's own page on a server that admits students by code, else the refusal in
+        plain text (and ``Retry-After`` for a 429 either way)."""
+        message = self._join_message(request, decision)
+        if message is None:
+            return _refusal(connection, decision)
+        body = join_page(message)
+        headers = Headers(
+            [
+                ("Content-Type", "text/html; charset=utf-8"),
+                ("Content-Length", str(len(body))),
+                ("Cache-Control", "no-store"),
+            ]
+        )
+        if decision.retry_after is not None:
+            headers["Retry-After"] = str(decision.retry_after)
+        status = http.HTTPStatus(decision.status)
+        return Response(status.value, status.phrase, headers, body)
+
+    def _join_message(self, request: Request, decision: Decision) -> str | None:
+        """What the join page says for ``decision`` on ``request`` ("": nothing, the first
+        visit), or None when the join page is not the answer (another path, a wrong token, a
+        server without join codes)."""
+        if self.policy.audience != "code" or urlsplit(request.path).path not in JOIN_PATHS:
+            return None
+        credentials = Credentials.from_request(_headers(request), dict(_query(request)))
+        if decision.status == 429 and decision.retry_after is not None:
+            return too_many(decision.retry_after)
+        if credentials.token is not None:
+            return None
+        if decision.status == 403 and credentials.join is not None:
+            return WRONG_CODE
+        return "" if decision.status == 401 else None
 
     def _page(self, connection: ServerConnection, request: Request, use_gzip: bool) -> Response:
         """A file of viser's client build (index.html for /)."""
