@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -29,7 +29,7 @@ FloatArray = npt.NDArray[np.float64]
 
 class StoredRuns(Protocol):
     """What the viewer needs of a run store (``server.store.RunStore`` has it): load a run
-    to replay, save the live run."""
+    to replay and name it, save the live run."""
 
     def load_record(self, run_id: str) -> RunRecord:
         """The record of run ``run_id``; raises KeyError when there is none."""
@@ -37,6 +37,11 @@ class StoredRuns(Protocol):
 
     def save_record(self, record: RunRecord) -> str:
         """Store ``record`` and return its run id."""
+        ...
+
+    def get(self, run_id: str) -> dict[str, Any] | None:
+        """The stored row of run ``run_id`` (its ``title``, ``preset``, ``overrides``...), or
+        None."""
         ...
 
 

@@ -49,6 +49,7 @@ from server.viewer.mission_scene import MissionScene
 from server.viewer.plots import MetricHistory, second_swarm_series
 from server.viewer.rates import AUDIENCE, PRESENTER, Pace, StreamRates
 from server.viewer.recording import export_mission, export_replay
+from server.viewer.run_names import run_name
 from server.viewer.sandbox import Sandbox, SandboxLimits, SandboxManager, SandboxRefused
 from server.viewer.sandbox_panel import SandboxPanel
 from server.viewer.scene import DEFAULT_FAR, SceneOptions, SwarmScene, point_cameras
@@ -336,7 +337,9 @@ class Viewer:
         if self.store is None:
             return
         try:
-            self.open_replay(Replay(self.store.load_record(run_id.strip()), f"run {run_id}"))
+            run_id = run_id.strip()
+            record = self.store.load_record(run_id)
+            self.open_replay(Replay(record, run_name(self.store.get(run_id) or {}, run_id)))
         except (KeyError, ConfigError) as err:
             self.notify(client, f"run {run_id!r}: {err}", title="Cannot open the run")
 
