@@ -420,6 +420,9 @@ class Config(FrozenModel):
 
     title: str = Field("", description="Short name shown in listings", max_length=200)
     description: str = Field("", description="What the scenario shows", max_length=4000)
+    watch: str = Field(
+        "", description="What to watch while it runs, shown to the audience", max_length=1000
+    )
     sim: SimParams = SimParams()
     swarm: SwarmParams = SwarmParams()
     vasarhelyi: VasarhelyiParams = VasarhelyiParams()
