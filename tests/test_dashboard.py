@@ -105,7 +105,7 @@ def test_bad_override_shows_the_field_and_compare_two_runs(dashboard_url, page):
     assert page.locator("svg[data-chart=order] path.series").count() == 2
 
 
-def test_the_audience_sees_published_runs_and_no_launch_form(tmp_path, page):
+def test_the_audience_sees_published_runs_and_no_launch_form_nor_links_it_cannot_use(tmp_path, page):
     """With a token in force, a browser without it gets the run list but no control."""
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
@@ -125,8 +125,15 @@ def test_the_audience_sees_published_runs_and_no_launch_form(tmp_path, page):
         page.wait_for_selector("#audience-note", timeout=20_000)
         page.wait_for_selector("#runs")
         assert page.locator("#launch-button").count() == 0
+        for name in ("Studies", "API docs"):  # links the audience would be refused
+            assert wait_for(lambda name=name: not page.get_by_role("link", name=name).count())
+        page.goto(f"http://127.0.0.1:{port}/#/studies")
+        page.wait_for_selector("#audience-studies", timeout=20_000)
+        assert "token" not in page.locator("main").inner_text()
         page.goto(f"http://127.0.0.1:{port}/?token=t0ken")  # the presenter's link: a cookie
         page.wait_for_selector("#launch-button", timeout=20_000)
+        for name in ("Studies", "API docs"):
+            assert page.get_by_role("link", name=name).is_visible()
         assert not errors
     finally:
         server.should_exit = True

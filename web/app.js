@@ -64,6 +64,13 @@ function parseValue(text) {
 // The caller's role: the audience sees published runs and no control that would be refused.
 const access = api("/api/access").catch(() => ({ role: null }));
 const isPresenter = async () => (await access).role === "presenter";
+const isAudience = async () => (await access).role === "audience";
+const STUDIES_FOR_PRESENTER = "Studies are the presenter's: the runs they publish show on the Runs page.";
+
+// The audience is not shown the links it would be refused (Studies, API docs).
+access.then(({ role }) => {
+  for (const link of document.querySelectorAll(".presenter-only")) link.hidden = role === "audience";
+});
 
 async function listView() {
   const presenter = await isPresenter();
@@ -284,6 +291,8 @@ async function route() {
   try {
     if (parts[0] === "runs" && parts[1]) await runView(parts[1]);
     else if (parts[0] === "compare" && parts[2]) await compareView(parts[1], parts[2]);
+    else if (parts[0] === "studies" && await isAudience()) main.replaceChildren(
+      h("p", { id: "audience-studies" }, STUDIES_FOR_PRESENTER));
     else if (parts[0] === "studies" && parts[1]) await studyView(studyUi, parts[1]);
     else if (parts[0] === "studies") await studiesView(studyUi);
     else await listView();
