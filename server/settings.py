@@ -1,12 +1,15 @@
 """Server settings, read from ``SWARMLAB_*`` environment variables (pydantic-settings).
 
-Every field has a default that works with no set-up: a SQLite file in the working directory,
-two worker processes, the API on 127.0.0.1:8000, no token, CORS off. ``docs/rest-api.md``
-lists them all.
+Every field has a default that works with no set-up: a SQLite file in the platform's data
+folder (:func:`default_db_path`), two worker processes, the API on 127.0.0.1:8000, no token,
+CORS off. ``docs/rest-api.md`` lists them all.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Literal
 
@@ -15,6 +18,35 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
 """The dashboard's static files in a source checkout (``web/`` next to ``server/``)."""
+
+
+DB_FILE = "runs.sqlite3"
+"""The run store's file name in the data folder."""
+
+
+def data_folder(
+    environ: Mapping[str, str] | None = None, platform: str | None = None, home: Path | None = None
+) -> Path:
+    """This platform's folder for an application's data, with ``swarmlab`` in it: Linux and
+    others ``$XDG_DATA_HOME`` (default ``~/.local/share``), macOS ``~/Library/Application
+    Support``, Windows ``%LOCALAPPDATA%``."""
+    environ = os.environ if environ is None else environ
+    platform = sys.platform if platform is None else platform
+    home = Path.home() if home is None else home
+    if platform == "win32":
+        base = Path(environ.get("LOCALAPPDATA") or home / "AppData" / "Local")
+    elif platform == "darwin":
+        base = home / "Library" / "Application Support"
+    else:
+        xdg = environ.get("XDG_DATA_HOME", "")
+        base = Path(xdg) if os.path.isabs(xdg) else home / ".local" / "share"
+    return base / "swarmlab"
+
+
+def default_db_path() -> Path:
+    """The run store's file when ``SWARMLAB_DB_PATH`` is unset: ``runs.sqlite3`` in the
+    data folder (:func:`data_folder`), created with the store."""
+    return data_folder() / DB_FILE
 
 
 class Settings(BaseSettings):
@@ -31,7 +63,9 @@ class Settings(BaseSettings):
         "(default: http://<host>:<viewer_port>/)",
     )
     db_path: Path = Field(
-        Path("swarmlab-runs.sqlite3"), description="SQLite file holding the runs (created)"
+        default_factory=default_db_path,
+        description="SQLite file holding the runs (created; default: runs.sqlite3 in the "
+        "platform's data folder, e.g. ~/.local/share/swarmlab)",
     )
     web_dir: Path = Field(WEB_DIR, description="Folder of the dashboard's static files")
     workers: int = Field(2, ge=1, le=64, description="Worker processes running simulations")
