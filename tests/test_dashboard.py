@@ -105,7 +105,7 @@ def test_bad_override_shows_the_field_and_compare_two_runs(dashboard_url, page):
     assert page.locator("svg[data-chart=order] path.series").count() == 2
 
 
-def test_the_audience_sees_published_runs_and_no_launch_form_nor_links_it_cannot_use(tmp_path, page):
+def test_the_audience_sees_published_runs_and_no_control_or_link_it_cannot_use(tmp_path, page):
     """With a token in force, a browser without it gets the run list but no control."""
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))

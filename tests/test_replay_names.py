@@ -1,9 +1,9 @@
 """A replayed stored run is named as the dashboard names it: title and changed settings."""
 
 from server.live import LiveSession
+from server.run_names import run_name, setting
 from server.store import NewRun, RunResult, RunStore
 from server.viewer import Viewer
-from server.viewer.run_names import run_name, setting
 from sim.config import load_config
 from sim.simulation import Simulation
 

@@ -39,6 +39,7 @@ import viser
 from server.access import AccessPolicy, Role, is_loopback
 from server.links import display_host, join_link
 from server.live import LiveSession
+from server.run_names import run_name
 from server.store import StoreError, StoreFull
 from server.viewer.audience import WATCHING_LABEL, AudiencePanels
 from server.viewer.classroom import ClassroomPanel
@@ -49,7 +50,6 @@ from server.viewer.mission_scene import MissionScene
 from server.viewer.plots import MetricHistory, second_swarm_series
 from server.viewer.rates import AUDIENCE, PRESENTER, Pace, StreamRates
 from server.viewer.recording import export_mission, export_replay
-from server.viewer.run_names import run_name
 from server.viewer.sandbox import Sandbox, SandboxLimits, SandboxManager, SandboxRefused
 from server.viewer.sandbox_panel import SandboxPanel
 from server.viewer.scene import DEFAULT_FAR, SceneOptions, SwarmScene, point_cameras

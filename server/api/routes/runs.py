@@ -51,6 +51,8 @@ from server.api.schemas import (
     validate_strict,
 )
 from server.export import write_run_folder
+from server.links import display_host
+from server.run_names import run_name
 from server.runs import QueueFull, check_limits
 from server.settings import Settings
 from server.store import FINAL_STATUSES, READ_BUFFER_BYTES, BlobFile
@@ -204,7 +206,7 @@ def get_run(
     run["real_time_factor"] = wall / sim_seconds if sim_seconds and wall is not None else None
     run["metrics_url"] = str(request.url_for("get_metrics", run_id=run_id))
     run["trajectory_url"] = str(request.url_for("get_trajectory", run_id=run_id))
-    run["viewer_url"] = settings.resolved_viewer_url
+    run["viewer_url"] = viewer_link(settings, request)
     run["analysis_url"] = str(request.url_for("get_analysis", run_id=run_id))
     return run
 
@@ -416,8 +418,27 @@ def open_in_viewer(
         raise HTTPException(409, f"run {run_id} kept no trajectory (sim.record_trajectory off)")
     from server.viewer import Replay
 
-    viewer.open_replay(Replay(record, f"run {run_id}"))
-    return {"viewer_url": settings.resolved_viewer_url}
+    viewer.open_replay(Replay(record, run_name(store.get(run_id) or {}, run_id)))
+    return {"viewer_url": viewer_link(settings, request)}
+
+
+WILDCARD_HOSTS = ("0.0.0.0", "::", "")
+"""Bind addresses that mean every interface."""
+
+
+def viewer_link(settings: Settings, request: Request) -> str:
+    """The viewer's URL for a link handed to the browser that made ``request``:
+    ``viewer_url`` if set, else the viewer's port on the host the server is bound to, or for
+    a server bound to every interface, on the host the request came to (the name or address
+    that browser reached the API by; checked against ``SWARMLAB_ALLOWED_HOSTS``)."""
+    if settings.viewer_url:
+        return settings.viewer_url
+    host = settings.host
+    if host in WILDCARD_HOSTS:
+        host = request.url.hostname or display_host(host)
+    if ":" in host:  # an IPv6 address
+        host = f"[{host}]"
+    return f"http://{host}:{settings.viewer_port}/"
 
 
 def _record(store: StoreDep, run_id: str, *, with_trajectory: bool = True) -> Any:
