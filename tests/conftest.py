@@ -16,6 +16,15 @@ def _testserver_is_a_known_host():
         yield
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _data_folder_of_the_tests(tmp_path_factory):
+    """The platform's data folder (where the run store and saved lessons go by default) is a
+    temporary one: no test writes into the user's own."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("XDG_DATA_HOME", str(tmp_path_factory.mktemp("data-home")))
+        yield
+
+
 @pytest.fixture
 def viewer():
     """A viewer on a free port over a live session of 12 point masses in open sky (speed 5x)."""
