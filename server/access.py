@@ -103,9 +103,10 @@ class Credentials:
             morsel = cookies.get(name)
             return morsel.value if morsel is not None else None
 
+        join = query.get("join") or cookie(JOIN_COOKIE)
         return cls(
             token=query.get("token") or bearer or cookie(TOKEN_COOKIE),
-            join=query.get("join") or cookie(JOIN_COOKIE),
+            join=join.strip() if join else None,  # a code typed with a space round it
         )
 
 

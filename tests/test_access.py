@@ -45,6 +45,7 @@ def test_credentials_come_from_bearer_cookie_or_query():
     assert Credentials.from_request(cookies, {}) == Credentials(token="t0k", join="J01N")
     assert Credentials.from_request({}, {"token": "q", "join": "c"}) == Credentials("q", "c")
     assert Credentials.from_request({"cookie": "bad\x00cookie"}, {}) == Credentials()
+    assert Credentials.from_request({}, {"join": " k7qx2m "}).join == "k7qx2m"  # typed, spaced
 
 
 def test_hosts_accept_loopback_ip_literals_and_listed_names_only():
