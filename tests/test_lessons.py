@@ -1,15 +1,23 @@
 """The presenter's lesson picker: every lesson preset by its title, a plain description, and
-"Start this lesson" replacing the live run at t = 0 (also from a browser)."""
+"Start this lesson" replacing the live run at t = 0 (also from a browser); "Save as lesson"
+writing the live settings as a lesson of the teacher's own folder."""
 
 import math
 import re
 import shutil
+from pathlib import Path
 
 import pytest
 import viser
 
 from server.live import LiveSession
-from server.viewer.lessons import CLASSROOM, LessonPicker, lessons
+from server.viewer.lessons import (
+    CLASSROOM,
+    LESSONS_DIR_VARIABLE,
+    LessonPicker,
+    lessons,
+    lessons_folder,
+)
 from sim.config import ConfigError, load_config, preset_names
 from tests.helpers import CHROMIUM, launch_chromium, open_viewer_page, wait_for
 
@@ -32,16 +40,28 @@ def test_a_lesson_is_described_in_plain_words(lesson):
 
 
 @pytest.fixture
-def picker():
+def panel(tmp_path):
+    """A live session of 6 drones, a viser server and a maker of lesson pickers on them that
+    save into ``tmp_path``; the refusals they showed."""
     config = load_config(None, {"swarm.nb_agents": 6, "map.enabled": False, "sim.end_time": 60})
     session = LiveSession(config, speed=math.inf)
     session.start()
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     refusals = []
-    picker = LessonPicker(server.gui, session, lambda client, message: refusals.append(message))
-    yield picker, session, refusals
+
+    def make() -> LessonPicker:
+        notify = lambda client, message: refusals.append(message)  # noqa: E731
+        return LessonPicker(server.gui, session, notify, tmp_path)
+
+    yield make, session, refusals
     server.stop()
     session.stop()
+
+
+@pytest.fixture
+def picker(panel):
+    make, session, refusals = panel
+    return make(), session, refusals
 
 
 def test_start_replaces_the_live_run_with_the_chosen_lesson_at_t0(picker):
@@ -85,3 +105,74 @@ def test_a_lesson_starts_from_the_presenters_panel(viewer):
             assert wait_for(lambda: viewer.session.config.title == "Lesson: obstacles", 30)
         finally:
             chromium.close()
+
+
+def test_the_live_settings_saved_as_a_lesson_start_the_same_swarm(panel, tmp_path):
+    make, session, refusals = panel
+    picker = make()
+    live = session.set_params({"vasarhelyi.p_rep": 0.07})  # a live change the lesson keeps
+    picker.new_title.value = "Springs, softer"
+    picker.new_description.value = "A softer repulsion gain: the swarm spreads slowly."
+    path = picker.save_live()
+    assert refusals == [] and path is not None and path.parent == tmp_path
+    wanted = live.model_copy(
+        update={"title": "Springs, softer", "description": picker.new_description.value}
+    )
+    assert load_config(path) == wanted  # the file alone gives the live swarm back
+    assert picker.dropdown.value == "Springs, softer"  # listed and chosen at once
+    assert "Springs, softer" in picker.saved.content
+
+    again = make()  # a new panel reads the folder again
+    again.dropdown.value = "Springs, softer"
+    assert again.description.content.strip("*") == wanted.description
+    assert again.begin() == wanted and session.config == wanted
+    assert session.status()["generation"] == 1
+
+
+@pytest.mark.parametrize(
+    ("title", "words"),
+    [
+        ("", "needs a title"),
+        ("   ", "needs a title"),
+        ("Lesson: repulsion", "comes with SwarmLab"),
+        ("lesson: REPULSION", "comes with SwarmLab"),
+        ("Classroom", "comes with SwarmLab"),
+        ("Open sky", "comes with SwarmLab"),
+        ("?!", "no letter or digit"),
+    ],
+)
+def test_a_lesson_without_title_or_over_a_shipped_one_is_refused_in_words(
+    picker, tmp_path, title, words
+):
+    picker, _, refusals = picker
+    picker.new_title.value = title
+    assert picker.save_live() is None
+    assert len(refusals) == 1 and words in refusals[0]
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_a_lesson_saved_again_under_its_title_replaces_the_first(picker, tmp_path):
+    picker, session, refusals = picker
+    picker.new_title.value = "My swarm"
+    first = picker.save_live()
+    session.set_params({"vasarhelyi.p_rep": 0.09})
+    assert picker.save_live() == first and refusals == []
+    assert load_config(first).vasarhelyi.p_rep == 0.09
+    assert list(picker.dropdown.options).count("My swarm") == 1
+
+
+def test_the_lessons_folder_is_the_setting_or_the_users_data_folder(monkeypatch, tmp_path):
+    monkeypatch.setenv(LESSONS_DIR_VARIABLE, str(tmp_path / "mine"))
+    assert lessons_folder() == tmp_path / "mine"
+    monkeypatch.delenv(LESSONS_DIR_VARIABLE)
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
+    assert lessons_folder() == tmp_path / "swarmlab" / "lessons"
+    monkeypatch.delenv("XDG_DATA_HOME")
+    assert lessons_folder() == Path.home() / ".local" / "share" / "swarmlab" / "lessons"
+
+
+def test_a_file_in_the_lessons_folder_that_does_not_load_is_left_out(tmp_path):
+    (tmp_path / "broken.toml").write_text("[swarm]\nnb_agents = -3\n", encoding="utf-8")
+    (tmp_path / "fine.toml").write_text('title = "Fine"\n', encoding="utf-8")
+    titles = [lesson.title for lesson in lessons(tmp_path)]
+    assert titles[-1] == "Fine" and len(titles) == len(lessons()) + 1
