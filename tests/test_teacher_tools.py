@@ -1,0 +1,100 @@
+"""The presenter's tools for the projector: the join code shown large (its QR code holds the
+join link)."""
+
+import base64
+import io
+import re
+import shutil
+
+import numpy as np
+import pytest
+import segno
+import viser
+from PIL import Image
+
+from server.access import AccessPolicy
+from server.live import LiveSession
+from server.viewer import Viewer
+from server.viewer.classroom import PIXELS_PER_MODULE, QUIET_ZONE, ClassroomPanel, join_code
+from sim.config import load_config
+from tests.helpers import CHROMIUM, launch_chromium, open_viewer_page, wait_for
+
+TOKEN = "presenter-secret"
+CODE = "ABC234"
+JOIN_URL = f"http://192.168.1.20:8080/?join={CODE}"
+
+
+def modules_of(png: bytes) -> np.ndarray:
+    """The dark (True) and light modules of a QR code drawn at whole pixels per module with
+    the standard quiet zone, read at each module's centre."""
+    pixels = np.asarray(Image.open(io.BytesIO(png)).convert("L"))
+    centre = PIXELS_PER_MODULE // 2
+    sampled = pixels[centre::PIXELS_PER_MODULE, centre::PIXELS_PER_MODULE] < 128
+    return sampled[QUIET_ZONE:-QUIET_ZONE, QUIET_ZONE:-QUIET_ZONE]
+
+
+def shown_png(markup: str) -> bytes:
+    """The PNG of the first data-URI image in ``markup``."""
+    found = re.search(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', markup)
+    assert found is not None, "no PNG image in the large view"
+    return base64.b64decode(found.group(1))
+
+
+@pytest.fixture
+def server():
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield server
+    server.stop()
+
+
+def test_the_large_view_shows_a_qr_code_of_the_join_link_and_the_code_in_letters(server):
+    class_panel = ClassroomPanel(server.gui, JOIN_URL)
+    class_panel.show_large(server.gui)  # every presenter browser
+    markup = class_panel.large_view.content
+    expected = np.array(segno.make(JOIN_URL, error="m").matrix, dtype=bool)
+    assert np.array_equal(modules_of(shown_png(markup)), expected)  # reads as the join link
+    assert JOIN_URL in markup and f">{CODE}</div>" in markup
+
+
+def test_the_join_code_is_read_from_the_link_and_a_link_without_one_has_none():
+    assert join_code(JOIN_URL) == CODE
+    assert join_code("http://192.168.1.20:8080/") is None
+
+
+def test_no_large_view_without_a_join_link(server):
+    panel = ClassroomPanel(server.gui, None)
+    with pytest.raises(ValueError, match="no audience may join"):
+        panel.show_large(server.gui)
+
+
+@pytest.fixture
+def guarded():
+    """A viewer with a token in force and an audience admitted by join code."""
+    config = load_config(None, {"swarm.nb_agents": 12, "map.enabled": False, "sim.end_time": 600})
+    session = LiveSession(config, speed=1.0)
+    session.start()
+    viewer = Viewer(session, port=0, policy=AccessPolicy(TOKEN, "code", CODE))
+    viewer.start()
+    yield viewer
+    viewer.stop()
+    session.stop()
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
+def test_the_join_code_fills_the_presenters_screen_at_a_click(guarded):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        chromium = launch_chromium(p)
+        try:
+            page = open_viewer_page(chromium, f"{guarded.url}/?token={TOKEN}")
+            page.get_by_role("button", name="Show the join code large").click(timeout=30_000)
+            qr = page.get_by_role("img", name="QR code of the join link")
+            qr.wait_for(timeout=30_000)
+            box = qr.bounding_box()
+            assert box is not None and box["height"] >= 0.5 * 800  # half the screen at least
+            page.get_by_text(CODE, exact=True).wait_for(timeout=30_000)
+            page.get_by_role("button", name="Close").click(timeout=30_000)
+            assert wait_for(lambda: not qr.is_visible(), 30)
+        finally:
+            chromium.close()
