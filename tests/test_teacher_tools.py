@@ -98,3 +98,27 @@ def test_the_join_code_fills_the_presenters_screen_at_a_click(guarded):
             assert wait_for(lambda: not qr.is_visible(), 30)
         finally:
             chromium.close()
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
+def test_presentation_mode_hides_the_panel_by_button_or_key_and_brings_it_back(viewer):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        chromium = launch_chromium(p)
+        try:
+            page = open_viewer_page(chromium, viewer.url)
+            pause = page.get_by_role("button", name="Pause")
+            show = page.get_by_role("button", name="Show panel (P)")
+            page.get_by_role("button", name="Presentation mode").click(timeout=30_000)
+            pause.wait_for(state="hidden", timeout=30_000)  # the panel is gone
+            show.click(timeout=30_000)
+            pause.wait_for(state="visible", timeout=30_000)
+            assert not show.is_visible()
+            page.keyboard.press("p")  # no text box has the keyboard
+            pause.wait_for(state="hidden", timeout=30_000)
+            show.wait_for(state="visible", timeout=30_000)
+            page.keyboard.press("p")
+            pause.wait_for(state="visible", timeout=30_000)
+        finally:
+            chromium.close()

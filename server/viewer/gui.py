@@ -30,6 +30,7 @@ from server.viewer.host import GuiHost
 from server.viewer.lessons import LessonPicker
 from server.viewer.mission import MissionForm
 from server.viewer.plots import DroneInspector, MissionPlots, Plots
+from server.viewer.presentation import PresentationMode
 from server.viewer.tuning_panel import TuningPanel
 from sim.algorithms.olfati_saber import OlfatiSaberParams
 from sim.algorithms.vasarhelyi import VasarhelyiParams
@@ -173,6 +174,7 @@ def build_gui(viewer: GuiHost) -> Gui:
         reset = gui.add_button("Reset", icon=viser.Icon.REFRESH, hint="Start over from t = 0")
         speed = gui.add_dropdown("Speed", list(SPEEDS), initial_value=_speed_label(viewer))
         status = gui.add_markdown("")
+        PresentationMode(server, gui)
     play.on_click(lambda _: viewer.session.play())
     pause.on_click(lambda _: viewer.session.pause())
     step.on_click(lambda _: viewer.session.step(1))
