@@ -122,3 +122,26 @@ def test_presentation_mode_hides_the_panel_by_button_or_key_and_brings_it_back(v
             pause.wait_for(state="visible", timeout=30_000)
         finally:
             chromium.close()
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
+def test_a_short_video_of_the_scene_downloads_as_webm(viewer, tmp_path):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        chromium = launch_chromium(p)
+        try:
+            page = open_viewer_page(chromium, viewer.url)
+            page.get_by_role("tab", name="Replay").click(timeout=30_000)
+            recorder = page.get_by_role("button", name="Record a video (WebM)")
+            recorder.wait_for(timeout=30_000)
+            viewer.gui.video.length.value = 2.0
+            with page.expect_download(timeout=60_000) as download:
+                recorder.click()
+            path = tmp_path / download.value.suggested_filename
+            download.value.save_as(path)
+        finally:
+            chromium.close()
+    data = path.read_bytes()
+    assert path.suffix == ".webm" and data[:4] == b"\x1a\x45\xdf\xa3"  # a Matroska/WebM file
+    assert len(data) > 1000

@@ -32,6 +32,7 @@ from server.viewer.mission import MissionForm
 from server.viewer.plots import DroneInspector, MissionPlots, Plots
 from server.viewer.presentation import PresentationMode
 from server.viewer.tuning_panel import TuningPanel
+from server.viewer.video import VideoRecorder
 from sim.algorithms.olfati_saber import OlfatiSaberParams
 from sim.algorithms.vasarhelyi import VasarhelyiParams
 from sim.config import MapParams, QuirkParams, SimParams, SwarmParams
@@ -142,6 +143,7 @@ class Gui:
     replay_play: viser.GuiCheckboxHandle
     drone: DroneTab
     tuning: TuningPanel
+    video: VideoRecorder
 
 
 def orientation_to_u_ref(degrees: float) -> tuple[float, float, float]:
@@ -218,7 +220,7 @@ def build_gui(viewer: GuiHost) -> Gui:
     with tabs.add_tab("Plots", viser.Icon.CHART_LINE):
         plots = Plots(gui)
         inspector = DroneInspector(gui)
-    replay_status, scrubber, replay_play, rate = _add_replay_tab(tabs, viewer)
+    replay_status, scrubber, replay_play, rate, video = _add_replay_tab(tabs, viewer)
     drone = _add_drone_tab(tabs, viewer, replay_play, rate)
     return Gui(
         controls,
@@ -235,6 +237,7 @@ def build_gui(viewer: GuiHost) -> Gui:
         replay_play,
         drone,
         tuning,
+        video,
     )
 
 
@@ -335,6 +338,7 @@ def _add_replay_tab(
     viser.GuiSliderHandle[float],
     viser.GuiCheckboxHandle,
     viser.GuiDropdownHandle[str],
+    VideoRecorder,
 ]:
     gui = viewer.server.gui
     has_store = viewer.store is not None
@@ -357,6 +361,7 @@ def _add_replay_tab(
             "Export .viser recording", hint="What is shown: a mission, a replay, the live run"
         )
         export_html = gui.add_button("Export standalone HTML")
+        video = VideoRecorder(viewer.server, gui)
     open_folder.on_click(lambda e: viewer.open_folder(folder.value, e.client))
     open_run.on_click(lambda e: viewer.open_run(run_id.value, e.client))
     save.on_click(lambda e: viewer.save_live_run(e.client))
@@ -364,7 +369,7 @@ def _add_replay_tab(
     live.on_click(lambda _: viewer.close_replay())
     export_viser.on_click(lambda e: viewer.download(e.client, "viser"))
     export_html.on_click(lambda e: viewer.download(e.client, "html"))
-    return status, scrubber, playing, rate
+    return status, scrubber, playing, rate, video
 
 
 def _add_drone_tab(
