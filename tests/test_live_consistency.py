@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -252,21 +253,57 @@ def test_bench_table_format():
 def test_bench_arguments_are_checked():
     args = bench.parse_args(["--posts", "5", "--concurrency", "2", "--stored", "3"])
     assert (args.posts, args.concurrency, args.stored, args.running) == (5, 2, 3, 2)
-    with pytest.raises(SystemExit):
-        bench.parse_args(["--concurrency", "0"])
+    assert (args.target, args.live_posts, args.live_concurrency) == ("serve", 200, 200)
+    assert bench.parse_args(["--target", "api"]).live_posts == 0  # no live session there
+    for wrong in (["--concurrency", "0"], ["--live-concurrency", "0"], ["--live-posts", "-1"]):
+        with pytest.raises(SystemExit):
+            bench.parse_args(wrong)
 
 
-def test_bench_runs_on_a_tiny_load(capsys):
-    argv = ["--posts", "5", "--concurrency", "2", "--stored", "3", "--running", "1"]
-    assert bench.main([*argv, "--reads", "5", "--max-seconds", "30"]) == 0
-    out = capsys.readouterr().out.splitlines()
+def test_bench_flood_codes_format():
+    codes = {"POST /api/runs": Counter({"202": 3, "429": 1})}
+    assert bench.format_codes(codes) == ["POST /api/runs status codes: 202: 3, 429: 1"]
+
+
+def bench_rows(out: list[str], count: int) -> list[list[str]]:
+    """The first ``count`` rows of the printed table, split into cells."""
     assert out[0] == "| scenario | requests | p50 ms | p99 ms |"
-    rows = [line.split(" | ") for line in out[2:6]]
+    return [line.split(" | ") for line in out[2 : 2 + count]]
+
+
+def test_bench_runs_the_api_alone_on_a_tiny_load(capsys):
+    argv = ["--target", "api", "--posts", "5", "--concurrency", "2", "--stored", "3"]
+    assert bench.main([*argv, "--running", "1", "--reads", "5", "--max-seconds", "30"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = bench_rows(out, 4)
     assert [row[0] for row in rows] == [
-        "| GET /api/runs/{id} (3 stored, 1 running)",
-        "| GET /api/runs (3 stored, 1 running)",
-        "| GET /api/runs/{id} (3 stored, 1 running, during 5 POSTs x 2)",
-        "| POST /api/runs (5 POSTs x 2, accepted)",
+        "| GET /api/runs/{id} (api, 3 stored, 1 running)",
+        "| GET /api/runs (api, 3 stored, 1 running)",
+        "| GET /api/runs/{id} (api, 3 stored, 1 running, during POST /api/runs 5 x 2)",
+        "| POST /api/runs (5 x 2, accepted)",
     ]
     assert [row[1] for row in rows[:2]] == ["5", "5"] and rows[3][1] == "5"
-    assert out[6] == "flood status codes: 202: 5"
+    assert out[6:] == ["POST /api/runs status codes: 202: 5"]
+
+
+@pytest.mark.slow
+def test_bench_runs_swarmlab_serve_with_a_live_flood(capsys):
+    argv = ["--posts", "3", "--concurrency", "2", "--stored", "2", "--running", "0"]
+    argv += ["--live-posts", "3", "--live-concurrency", "1", "--reads", "5", "--max-seconds", "30"]
+    assert bench.main(argv) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = bench_rows(out, 6)
+    during = "serve, 2 stored, 0 running, during"
+    assert [row[0] for row in rows] == [
+        "| GET /api/runs/{id} (serve, 2 stored, 0 running)",
+        "| GET /api/runs (serve, 2 stored, 0 running)",
+        f"| GET /api/runs/{{id}} ({during} POST /api/runs 3 x 2)",
+        "| POST /api/runs (3 x 2, accepted)",
+        f"| GET /api/runs/{{id}} ({during} POST /api/live/step?n=10000 3 x 1)",
+        "| POST /api/live/step?n=10000 (3 x 1, accepted)",
+    ]
+    assert [row[1] for row in rows[:2]] == ["5", "5"] and rows[5][1] == "3"  # one at a time
+    assert out[8:] == [
+        "POST /api/runs status codes: 202: 3",
+        "POST /api/live/step?n=10000 status codes: 200: 3",
+    ]

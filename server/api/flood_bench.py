@@ -1,15 +1,23 @@
-"""Read latency of the REST API under write load: ``python -m server.api.flood_bench``.
+"""Read latency of the REST API under load: ``python -m server.api.flood_bench``.
 
-Starts the API as a real server (uvicorn in a subprocess, on 127.0.0.1 and a free port, with a
-temporary SQLite file), optionally fills the store with ``--stored`` finished runs, keeps
-``--running`` long REST runs executing in the worker processes, and measures:
+Starts a real server on 127.0.0.1 and free ports, with a temporary SQLite file: by default the
+whole ``swarmlab serve`` (``--target serve``: the live session of the classroom preset, its 3D
+viewer and the API in one process, as a user runs it), or the API alone (``--target api``:
+uvicorn serving ``server.api:create_app``, no live session). It optionally fills the store
+with ``--stored`` finished runs, keeps ``--running`` long REST runs executing in the worker
+processes, and measures:
 
 - ``GET /api/runs/{id}`` and ``GET /api/runs`` alone (the stored runs and the running ones);
 - ``GET /api/runs/{id}`` while ``--posts`` ``POST /api/runs`` arrive ``--concurrency`` at a
-  time, and the latency of those POSTs.
+  time, and the latency of those POSTs;
+- with a live session, ``GET /api/runs/{id}`` while ``--live-posts`` ``POST
+  /api/live/step?n=10000`` arrive ``--live-concurrency`` at a time, and the latency of the
+  ones the server took (200).
 
-It prints one row per scenario: requests, median and 99th percentile latency [ms]. All traffic
-stays on 127.0.0.1; every loop is bounded in count and in time.
+The GETs are timed one at a time in a process of their own, so that the flood's clients never
+hold the reader's interpreter. It prints one row per scenario: requests, median and 99th
+percentile latency [ms], then the status codes of each flood. All traffic stays on 127.0.0.1;
+every loop is bounded in count and in time.
 """
 
 from __future__ import annotations
@@ -17,17 +25,19 @@ from __future__ import annotations
 import argparse
 import asyncio
 import math
+import multiprocessing
 import os
+import queue
 import socket
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
@@ -48,8 +58,15 @@ LONG_RUN = {
 SHORT_RUN = {"preset": "paper_vasarhelyi", "overrides": {"sim.end_time": 1, "swarm.nb_agents": 5}}
 """The body of the flood's POSTs (queued behind the long runs, so they never execute)."""
 
-START_TIMEOUT = 120.0
-"""Longest wait for the server to answer and for the long runs to start [s]."""
+LIVE_STEP = "/api/live/step?n=10000"
+"""The request of the live flood: the most steps one request may ask for."""
+
+LIVE_PRESET = "classroom"
+"""The live preset of ``--target serve`` (``swarmlab serve``'s default)."""
+
+START_TIMEOUT = 180.0
+"""Longest wait for the server to answer (``swarmlab serve`` loads its kernels first), for the
+long runs to start and for the reader process to connect [s]."""
 
 REQUEST_TIMEOUT = 60.0
 """Longest wait for one response [s]."""
@@ -64,6 +81,14 @@ class Row:
     failures: int = 0
 
 
+@dataclass
+class Flood:
+    """One flood's answers: the latencies of the accepted ones and the count of each code."""
+
+    row: Row
+    codes: Counter[str] = field(default_factory=Counter)
+
+
 # ---------------------------------------------------------------------------- arguments
 
 
@@ -72,11 +97,27 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m server.api.flood_bench",
         description="Latency of GET /api/runs/{id} on a real server while runs execute, "
-        "with many stored runs and under a flood of POST /api/runs.",
+        "with many stored runs, under a flood of POST /api/runs and one of live steps.",
+    )
+    parser.add_argument(
+        "--target",
+        choices=("serve", "api"),
+        default="serve",
+        help="serve: the whole 'swarmlab serve' (live session, viewer, API); api: the API "
+        "alone, without a live session (serve)",
     )
     parser.add_argument("--stored", type=int, default=0, help="finished runs stored first (0)")
     parser.add_argument("--posts", type=int, default=300, help="POST /api/runs of the flood (300)")
     parser.add_argument("--concurrency", type=int, default=50, help="POSTs in flight (50)")
+    parser.add_argument(
+        "--live-posts",
+        type=int,
+        default=200,
+        help="POST /api/live/step?n=10000 of the live flood, 0 for none; serve only (200)",
+    )
+    parser.add_argument(
+        "--live-concurrency", type=int, default=200, help="live steps in flight (200)"
+    )
     parser.add_argument("--running", type=int, default=2, help="long runs executing (2)")
     parser.add_argument(
         "--reads", type=int, default=500, help="most GETs per scenario, one at a time (500)"
@@ -85,14 +126,16 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--max-seconds", type=float, default=120.0, help="longest time per scenario [s] (120)"
     )
     args = parser.parse_args(argv)
-    for name in ("stored", "posts", "running"):
+    for name in ("stored", "posts", "running", "live_posts"):
         if getattr(args, name) < 0:
-            parser.error(f"--{name} must be >= 0")
-    for name in ("concurrency", "reads"):
+            parser.error(f"--{name.replace('_', '-')} must be >= 0")
+    for name in ("concurrency", "live_concurrency", "reads"):
         if getattr(args, name) < 1:
-            parser.error(f"--{name} must be >= 1")
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
     if not args.max_seconds > 0:
         parser.error("--max-seconds must be > 0")
+    if args.target == "api" and args.live_posts:
+        args.live_posts = 0  # the API alone has no live session
     return args
 
 
@@ -135,18 +178,58 @@ def fill_store(db_path: Path, n: int) -> list[str]:
     return ids
 
 
-class ApiServer:
-    """``uvicorn`` serving ``server.api:create_app`` in a subprocess on 127.0.0.1.
+def api_command(port: int) -> list[str]:
+    """uvicorn serving ``server.api:create_app`` alone on ``port``."""
+    return [
+        sys.executable,
+        "-m",
+        "uvicorn",
+        "server.api:create_app",
+        "--factory",
+        "--host",
+        HOST,
+        "--port",
+        str(port),
+        "--log-level",
+        "warning",
+        "--no-access-log",
+        "--timeout-keep-alive",
+        "60",  # the clients' idle connections stay usable for the whole benchmark
+    ]
+
+
+def serve_command(port: int) -> list[str]:
+    """``swarmlab serve`` of the classroom preset, its API on ``port``, its viewer on a free
+    port."""
+    return [
+        sys.executable,
+        "-m",
+        "server.cli",
+        "serve",
+        LIVE_PRESET,
+        "--host",
+        HOST,
+        "--api-port",
+        str(port),
+        "--viewer-port",
+        str(free_port()),
+    ]
+
+
+class BenchServer:
+    """The server under test in a subprocess on 127.0.0.1 (``swarmlab serve`` or the API).
 
     Args:
         db_path: the SQLite file of the run store (the server's log goes next to it).
         max_queued: the server's queue length (SWARMLAB_MAX_QUEUED).
+        target: "serve" (the whole ``swarmlab serve``) or "api" (the API alone).
     """
 
-    def __init__(self, db_path: Path, *, max_queued: int) -> None:
+    def __init__(self, db_path: Path, *, max_queued: int, target: str = "serve") -> None:
         self.log_path = db_path.with_suffix(".log")
         self.port = free_port()
         self.url = f"http://{HOST}:{self.port}"
+        self._command = serve_command(self.port) if target == "serve" else api_command(self.port)
         self._env = {
             **os.environ,
             "SWARMLAB_DB_PATH": str(db_path),
@@ -156,28 +239,12 @@ class ApiServer:
         }
         self._process: subprocess.Popen[bytes] | None = None
 
-    def __enter__(self) -> ApiServer:
-        command = [
-            sys.executable,
-            "-m",
-            "uvicorn",
-            "server.api:create_app",
-            "--factory",
-            "--host",
-            HOST,
-            "--port",
-            str(self.port),
-            "--log-level",
-            "warning",
-            "--no-access-log",
-            "--timeout-keep-alive",
-            "60",  # the clients' idle connections stay usable for the whole benchmark
-        ]
+    def __enter__(self) -> BenchServer:
         with self.log_path.open("wb") as log:
-            self._process = subprocess.Popen(command, env=self._env, stdout=log, stderr=log)
+            self._process = subprocess.Popen(self._command, env=self._env, stdout=log, stderr=log)
         if not wait_until(self._answers, START_TIMEOUT):
             self.__exit__()
-            raise RuntimeError(f"the API did not answer on {self.url} in {START_TIMEOUT:g} s")
+            raise RuntimeError(f"the server did not answer on {self.url} in {START_TIMEOUT:g} s")
         return self
 
     def log_tail(self, lines: int = 20) -> str:
@@ -189,7 +256,7 @@ class ApiServer:
         assert self._process is not None
         if self._process.poll() is not None:
             raise RuntimeError(
-                f"the API server exited with code {self._process.returncode}:\n{self.log_tail()}"
+                f"the server exited with code {self._process.returncode}:\n{self.log_tail()}"
             )
         try:
             return httpx.get(f"{self.url}/api/health", timeout=2.0).status_code == 200
@@ -200,7 +267,7 @@ class ApiServer:
         process, self._process = self._process, None
         if process is None:
             return
-        process.terminate()  # SIGTERM: uvicorn shuts down, interrupting the runs
+        process.terminate()  # SIGTERM: the server shuts down, interrupting the runs
         try:
             process.wait(30.0)
         except subprocess.TimeoutExpired:
@@ -236,7 +303,7 @@ def start_long_runs(client: httpx.Client, n: int) -> list[str]:
     return ids
 
 
-# ---------------------------------------------------------------------------- measuring
+# ---------------------------------------------------------------------------- the reader
 
 
 def time_gets(
@@ -245,10 +312,10 @@ def time_gets(
     *,
     count: int,
     deadline: float,
-    until: threading.Event | None = None,
+    until: Any = None,
 ) -> Row:
     """GET ``paths`` in turn, one at a time, ``count`` times at most, until ``deadline``
-    (``time.monotonic()``) or ``until`` is set; the latencies [s]."""
+    (``time.monotonic()``) or ``until`` (an event) is set; the latencies [s]."""
     row = Row("", [])
     for k in range(count):
         if time.monotonic() > deadline or (until is not None and until.is_set()):
@@ -265,89 +332,201 @@ def time_gets(
     return row
 
 
-async def _flood(url: str, posts: int, concurrency: int, deadline: float) -> tuple[Row, Counter]:
-    """``posts`` POST /api/runs, ``concurrency`` in flight, until ``deadline``: the latencies
-    [s] of the accepted ones (202) and the count of each status code."""
-    row, codes = Row("", []), Counter[str]()
+def _reader_main(
+    url: str, paths: list[str], count: int, max_seconds: float, events: Any, results: Any
+) -> None:
+    """The reader process: connect, say ready, wait for go, time the GETs until stop; put the
+    row in ``results``."""
+    ready, go, stop = events
+    with httpx.Client(base_url=url, timeout=REQUEST_TIMEOUT) as client:
+        client.get(paths[0])  # the connection is open before the timing starts
+        ready.set()
+        go.wait(START_TIMEOUT)
+        deadline = time.monotonic() + max_seconds
+        results.put(time_gets(client, paths, count=count, deadline=deadline, until=stop))
+
+
+class Reader:
+    """GETs of ``paths`` timed one at a time in a process of their own (spawned): ``go()``
+    starts them, ``row()`` waits for their latencies (``stop()`` ends them early)."""
+
+    def __init__(self, url: str, paths: Sequence[str], *, count: int, max_seconds: float) -> None:
+        context = multiprocessing.get_context("spawn")
+        self._events = (context.Event(), context.Event(), context.Event())
+        self._results = context.Queue()
+        self._wait = max_seconds + REQUEST_TIMEOUT + 30.0
+        self._process = context.Process(
+            target=_reader_main,
+            args=(url, list(paths), count, max_seconds, self._events, self._results),
+            name="bench-reader",
+            daemon=True,
+        )
+
+    def __enter__(self) -> Reader:
+        self._process.start()
+        if not wait_until(self._ready, START_TIMEOUT):
+            self.__exit__()
+            raise RuntimeError(f"the reader process did not connect in {START_TIMEOUT:g} s")
+        return self
+
+    def _ready(self) -> bool:
+        if not self._process.is_alive() and not self._events[0].is_set():
+            raise RuntimeError(f"the reader process exited with code {self._process.exitcode}")
+        return self._events[0].is_set()
+
+    def go(self) -> None:
+        """Start timing."""
+        self._events[1].set()
+
+    def stop(self) -> None:
+        """End the GETs after the one in progress."""
+        self._events[2].set()
+
+    def row(self) -> Row:
+        """The latencies, once the GETs have ended."""
+        try:
+            return self._results.get(timeout=self._wait)
+        except queue.Empty:
+            raise RuntimeError(f"the reader process gave no result in {self._wait:g} s") from None
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+        self._events[1].set()
+        self._process.join(10.0)
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join(10.0)
+
+
+def timed_reads(url: str, paths: Sequence[str], args: argparse.Namespace) -> Row:
+    """GETs of ``paths`` with nothing else arriving."""
+    with Reader(url, paths, count=args.reads, max_seconds=args.max_seconds) as reader:
+        reader.go()
+        return reader.row()
+
+
+# ---------------------------------------------------------------------------- the floods
+
+
+async def _flood(
+    url: str, path: str, body: Any, *, count: int, concurrency: int, deadline: float, ok: int
+) -> Flood:
+    """``count`` POSTs of ``body`` to ``path``, ``concurrency`` in flight, until ``deadline``:
+    the latencies [s] of the ones answered ``ok`` and the count of each status code."""
+    flood = Flood(Row("", []))
     semaphore = asyncio.Semaphore(concurrency)
     limits = httpx.Limits(max_connections=concurrency, max_keepalive_connections=concurrency)
 
     async def one(client: httpx.AsyncClient) -> None:
         async with semaphore:
             if time.monotonic() > deadline:
-                codes["skipped"] += 1
+                flood.codes["skipped"] += 1
                 return
             start = time.perf_counter()
             try:
-                code = str((await client.post("/api/runs", json=SHORT_RUN)).status_code)
+                code = str((await client.post(path, json=body)).status_code)
             except httpx.HTTPError as err:
                 code = type(err).__name__
-            codes[code] += 1
-            if code == "202":
-                row.latencies.append(time.perf_counter() - start)
+            flood.codes[code] += 1
+            if code == str(ok):
+                flood.row.latencies.append(time.perf_counter() - start)
             else:
-                row.failures += 1
+                flood.row.failures += 1
 
     async with httpx.AsyncClient(base_url=url, timeout=REQUEST_TIMEOUT, limits=limits) as client:
-        await asyncio.gather(*(one(client) for _ in range(posts)))
-    return row, codes
+        await asyncio.gather(*(one(client) for _ in range(count)))
+    return flood
 
 
-def flood_with_reads(
-    url: str, read_path: str, args: argparse.Namespace
-) -> tuple[Row, Row, Counter]:
-    """The POST flood, and GETs of ``read_path`` from another thread while it lasts."""
-    deadline = time.monotonic() + args.max_seconds
-    done = threading.Event()
-    reads: list[Row] = []
-
-    def reader() -> None:
-        with httpx.Client(base_url=url, timeout=REQUEST_TIMEOUT) as client:
-            reads.append(
-                time_gets(client, [read_path], count=args.reads, deadline=deadline, until=done)
-            )
-
-    thread = threading.Thread(target=reader, name="bench-reader")
-    thread.start()
-    try:
-        posts, codes = asyncio.run(_flood(url, args.posts, args.concurrency, deadline))
-    finally:
-        done.set()
-        thread.join()
-    return reads[0], posts, codes
+def reads_during(
+    url: str, read_path: str, args: argparse.Namespace, flood: Callable[[float], Flood]
+) -> tuple[Row, Flood]:
+    """``flood(deadline)`` in this process, and GETs of ``read_path`` from the reader process
+    while it lasts."""
+    with Reader(url, [read_path], count=args.reads, max_seconds=args.max_seconds) as reader:
+        reader.go()
+        try:
+            answers = flood(time.monotonic() + args.max_seconds)
+        finally:
+            reader.stop()
+        return reader.row(), answers
 
 
-def run_bench(args: argparse.Namespace) -> tuple[list[Row], Counter]:
-    """Every scenario on a fresh server; the rows and the flood's status codes."""
+def runs_flood(url: str, args: argparse.Namespace) -> Callable[[float], Flood]:
+    """The flood of ``POST /api/runs``: ``--posts``, ``--concurrency`` in flight."""
+    return lambda deadline: asyncio.run(
+        _flood(
+            url,
+            "/api/runs",
+            SHORT_RUN,
+            count=args.posts,
+            concurrency=args.concurrency,
+            deadline=deadline,
+            ok=202,
+        )
+    )
+
+
+def live_flood(url: str, args: argparse.Namespace) -> Callable[[float], Flood]:
+    """The flood of ``POST /api/live/step?n=10000``: ``--live-posts``, ``--live-concurrency``
+    in flight."""
+    return lambda deadline: asyncio.run(
+        _flood(
+            url,
+            LIVE_STEP,
+            None,
+            count=args.live_posts,
+            concurrency=args.live_concurrency,
+            deadline=deadline,
+            ok=200,
+        )
+    )
+
+
+def floods_of(args: argparse.Namespace) -> list[tuple[str, str, Callable[..., Any]]]:
+    """The floods to run: the requests, how many and how many at once, and the flood."""
+    floods: list[tuple[str, str, Callable[..., Any]]] = [
+        ("POST /api/runs", f"{args.posts} x {args.concurrency}", runs_flood)
+    ]
+    if args.live_posts:
+        how_many = f"{args.live_posts} x {args.live_concurrency}"
+        floods.append((f"POST {LIVE_STEP}", how_many, live_flood))
+    return floods
+
+
+def run_bench(args: argparse.Namespace) -> tuple[list[Row], dict[str, Counter[str]]]:
+    """Every scenario on a fresh server; the rows and each flood's status codes."""
     with tempfile.TemporaryDirectory(prefix="swarmlab-bench-") as tmp:
         db_path = Path(tmp) / "runs.sqlite3"
         stored = fill_store(db_path, args.stored)
+        max_queued = args.posts + args.running + 10
         with (
-            ApiServer(db_path, max_queued=args.posts + args.running + 10) as server,
+            BenchServer(db_path, max_queued=max_queued, target=args.target) as server,
             httpx.Client(base_url=server.url, timeout=REQUEST_TIMEOUT) as client,
         ):
             running = start_long_runs(client, args.running)
             ids = running + stored or [new_run_id()]  # an unknown id answers 404
-            context = f"{args.stored} stored, {args.running} running"
-            rows = []
+            context = f"{args.target}, {args.stored} stored, {args.running} running"
+            reads = []
             for name, paths in (
                 ("GET /api/runs/{id}", [f"/api/runs/{i}" for i in ids]),
                 ("GET /api/runs", ["/api/runs"]),
             ):
-                row = time_gets(
-                    client, paths, count=args.reads, deadline=time.monotonic() + args.max_seconds
-                )
+                row = timed_reads(server.url, paths, args)
                 row.scenario = f"{name} ({context})"
-                rows.append(row)
-            read, posts, codes = flood_with_reads(server.url, f"/api/runs/{ids[0]}", args)
-            flood = f"{args.posts} POSTs x {args.concurrency}"
-            read.scenario = f"GET /api/runs/{{id}} ({context}, during {flood})"
-            posts.scenario = f"POST /api/runs ({flood}, accepted)"
-            rows += [read, posts]
-            if any(row.failures for row in rows):
-                print(
-                    f"failed requests; the server's log ends:\n{server.log_tail()}", file=sys.stderr
+                reads.append(row)
+            rows, codes = list(reads), {}
+            for what, how_many, flood_of in floods_of(args):
+                read, flood = reads_during(
+                    server.url, f"/api/runs/{ids[0]}", args, flood_of(server.url, args)
                 )
+                read.scenario = f"GET /api/runs/{{id}} ({context}, during {what} {how_many})"
+                flood.row.scenario = f"{what} ({how_many}, accepted)"
+                rows += [read, flood.row]
+                reads.append(read)
+                codes[what] = flood.codes
+            if any(row.failures for row in reads):
+                print(f"failed reads; the server's log ends:\n{server.log_tail()}", file=sys.stderr)
     return rows, codes
 
 
@@ -369,12 +548,20 @@ def format_table(rows: Sequence[Row]) -> str:
     return "\n".join(lines)
 
 
+def format_codes(codes: dict[str, Counter[str]]) -> list[str]:
+    """One line per flood: its requests and the count of each status code."""
+    return [
+        f"{what} status codes: " + ", ".join(f"{k}: {v}" for k, v in sorted(counts.items()))
+        for what, counts in codes.items()
+    ]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark and print its table (and the flood's status codes)."""
+    """Run the benchmark and print its table (and each flood's status codes)."""
     args = parse_args(argv)
     rows, codes = run_bench(args)
     print(format_table(rows))
-    print("flood status codes: " + ", ".join(f"{k}: {v}" for k, v in sorted(codes.items())))
+    print("\n".join(format_codes(codes)))
     return 0
 
 
