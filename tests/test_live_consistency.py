@@ -1,6 +1,7 @@
 """The live session stays true and its reads never wait: reads and saves while the simulation
-thread is busy, step requests in batches, refused restarts, config and status right after a
-change, pacing after a reset (injected clock); and the API benchmark's command line."""
+thread is busy, the bound on the controls in progress, step requests in batches, refused
+restarts, config and status right after a change, pacing after a reset (injected clock); and
+the API benchmark's command line."""
 
 from __future__ import annotations
 
@@ -11,11 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fastapi import HTTPException
 from fastapi.testclient import TestClient
 
 import server.live
 from server.api import create_app
 from server.api import flood_bench as bench
+from server.api.limits import Slots
+from server.api.routes import live as live_routes
 from server.live import LiveSession
 from server.settings import Settings
 from sim.config import Config, ConfigError, load_config
@@ -152,6 +156,51 @@ def test_published_samples_are_read_only_views_that_stay_true(paused):
     assert wait_for(lambda: paused.status()["step"] == 125)
     np.testing.assert_array_equal(record.series["order"], first)
     assert len(paused.record().time) == 13
+
+
+def test_live_controls_past_the_bound_are_429_at_once(gate, paused, tmp_path, monkeypatch):
+    monkeypatch.setattr(server.live, "COMMAND_TIMEOUT", 60.0)  # the held ones wait it out
+    with api(tmp_path, paused) as client:
+        gate.close()
+        assert client.post("/api/live/step", params={"n": 10_000}).status_code == 200
+        assert gate.holding.wait(30.0)  # the simulation thread is held inside a step
+        controls = client.app.state.live_controls
+        held: list[int] = []
+        waiting = [
+            threading.Thread(target=lambda: held.append(client.post("/api/live/pause").status_code))
+            for _ in range(live_routes.MAX_LIVE_CONTROLS)
+        ]
+        for thread in waiting:
+            thread.start()
+        try:
+            assert wait_for(lambda: controls.busy == live_routes.MAX_LIVE_CONTROLS)
+            refused = client.post("/api/live/play")
+            assert refused.status_code == 429 and int(refused.headers["Retry-After"]) >= 1
+            assert "MAX_LIVE_CONTROLS" in refused.json()["detail"]
+            assert client.patch("/api/live/params", json={"changes": {}}).status_code == 429
+            assert client.get("/api/live").status_code == 200  # reads are not controls
+            assert client.get("/api/runs").status_code == 200
+        finally:
+            gate.open()
+            for thread in waiting:
+                thread.join(30.0)
+        assert held == [200] * live_routes.MAX_LIVE_CONTROLS
+        assert controls.busy == 0
+        assert client.post("/api/live/play").json()["playing"] is True  # the slots are free
+
+
+def test_slots_refuse_one_more_holder_and_free_on_errors():
+    slots = Slots(1)
+    with slots.take("busy"):
+        with pytest.raises(HTTPException) as refused, slots.take("one too many"):
+            pass
+        assert refused.value.status_code == 429 and refused.value.detail == "one too many"
+        assert refused.value.headers == {"Retry-After": "1"}
+    with pytest.raises(RuntimeError), slots.take("busy"):
+        raise RuntimeError("the holder failed")
+    assert slots.busy == 0
+    with slots.take("busy"):
+        assert slots.busy == 1
 
 
 # ------------------------------------------------------------------ restarts

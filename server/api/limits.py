@@ -1,4 +1,5 @@
-"""Bounds on the reads of a run's results: the response limit and the heavy reads at once.
+"""Bounds on the reads of a run's results (the response limit, the heavy reads at once) and
+the slots that bound any kind of request at once (:class:`Slots`).
 
 Response limit: an answer that grows with a run (``/metrics``, ``/trajectory``, ``/analysis``)
 is sized from an upper bound on its JSON before anything is built (:func:`refuse_past_limit`):
@@ -9,6 +10,7 @@ Heavy reads: a read whose answer may pass ``SWARMLAB_HEAVY_READ_BYTES`` (and the
 such a run) is built in the thread pool (the routes are plain ``def``), holding one of
 ``SWARMLAB_MAX_HEAVY_READS`` slots (:class:`HeavyReads`); with none free it is a 429 with
 ``Retry-After``, so a few large reads never starve the small ones of memory and the GIL.
+The live controls hold slots of their own the same way (``server.api.routes.live``).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ REFERENCES_BYTES = 1024
 """Bound on the ``references`` object of the analysis (six named numbers) [bytes]."""
 
 RETRY_AFTER_BOUNDS = (1, 60)
-"""Range of the ``Retry-After`` of a 429 for a heavy read [s]."""
+"""Range of the ``Retry-After`` of a 429 when every slot is taken [s]."""
 
 
 def metrics_json_bytes(points: int, series: int) -> int:
@@ -109,20 +111,18 @@ def refuse_metrics_past_limit(points: int, series: int, limit: int, other_way: s
     return size
 
 
-class HeavyReads:
-    """At most ``slots`` heavy reads at once; one more is a 429 with ``Retry-After``.
+class Slots:
+    """At most ``slots`` holders at once; one more is refused at once with a 429 and
+    ``Retry-After`` (the mean time recent holders kept a slot), never queued.
 
-    A read counts as heavy when its answer may pass ``threshold`` bytes. Thread-safe: the
-    reads run in the thread pool.
+    Thread-safe: the holders may be routes of the thread pool or of the event loop.
 
     Args:
-        slots: heavy reads built at once (SWARMLAB_MAX_HEAVY_READS).
-        threshold: size from which a read is heavy (SWARMLAB_HEAVY_READ_BYTES) [bytes].
+        slots: holders at once.
     """
 
-    def __init__(self, slots: int, threshold: int) -> None:
+    def __init__(self, slots: int) -> None:
         self.slots = slots
-        self.threshold = threshold
         self._free = threading.Semaphore(slots)
         self._lock = threading.Lock()
         self._busy = 0
@@ -130,25 +130,15 @@ class HeavyReads:
 
     @property
     def busy(self) -> int:
-        """Heavy reads in progress."""
+        """Slots held now."""
         with self._lock:
             return self._busy
 
     @contextmanager
-    def hold(self, size: int, what: str) -> Iterator[None]:
-        """Hold a slot while building an answer of up to ``size`` bytes (none below the
-        threshold); a 429 naming ``what`` when every slot is taken."""
-        if size <= self.threshold:
-            yield
-            return
+    def take(self, refusal: str) -> Iterator[None]:
+        """Hold a slot for the block; with none free, a 429 whose detail is ``refusal``."""
         if not self._free.acquire(blocking=False):
-            raise HTTPException(
-                429,
-                f"{self.slots} large reads are in progress (SWARMLAB_MAX_HEAVY_READS), "
-                f"{what} is one more (up to {size:,} bytes); retry later or ask for fewer "
-                "points",
-                headers={"Retry-After": str(self.retry_after())},
-            )
+            raise HTTPException(429, refusal, headers={"Retry-After": str(self.retry_after())})
         with self._lock:
             self._busy += 1
         start = time.monotonic()
@@ -161,9 +151,39 @@ class HeavyReads:
             self._free.release()
 
     def retry_after(self) -> int:
-        """Seconds until a slot is likely to free up: the mean duration of recent heavy
-        reads, within RETRY_AFTER_BOUNDS."""
+        """Seconds until a slot is likely to free up: the mean hold time of recent holders,
+        within RETRY_AFTER_BOUNDS."""
         with self._lock:
             mean = sum(self._durations) / len(self._durations) if self._durations else 1.0
         low, high = RETRY_AFTER_BOUNDS
         return int(min(high, max(low, math.ceil(mean))))
+
+
+class HeavyReads(Slots):
+    """At most ``slots`` heavy reads at once; one more is a 429 with ``Retry-After``.
+
+    A read counts as heavy when its answer may pass ``threshold`` bytes; smaller reads take
+    no slot.
+
+    Args:
+        slots: heavy reads built at once (SWARMLAB_MAX_HEAVY_READS).
+        threshold: size from which a read is heavy (SWARMLAB_HEAVY_READ_BYTES) [bytes].
+    """
+
+    def __init__(self, slots: int, threshold: int) -> None:
+        super().__init__(slots)
+        self.threshold = threshold
+
+    @contextmanager
+    def hold(self, size: int, what: str) -> Iterator[None]:
+        """Hold a slot while building an answer of up to ``size`` bytes (none below the
+        threshold); a 429 naming ``what`` when every slot is taken."""
+        if size <= self.threshold:
+            yield
+            return
+        refusal = (
+            f"{self.slots} large reads are in progress (SWARMLAB_MAX_HEAVY_READS), "
+            f"{what} is one more (up to {size:,} bytes); retry later or ask for fewer points"
+        )
+        with self.take(refusal):
+            yield

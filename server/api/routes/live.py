@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Annotated, Any, Literal, TypeVar
 
-from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
 from server.api.columnar import columns, json_response, to_json_list
@@ -20,7 +20,7 @@ from server.api.errors import (
     series_names,
 )
 from server.api.guard import published
-from server.api.limits import refuse_metrics_past_limit
+from server.api.limits import Slots, refuse_metrics_past_limit
 from server.api.schemas import (
     ColumnarSeries,
     LiveAgents,
@@ -32,8 +32,9 @@ from server.api.schemas import (
     SeriesNames,
     validate_strict,
 )
+from server.live import LiveSession
 from server.runs import check_limits
-from sim.config import ConfigError, apply_overrides
+from sim.config import Config, ConfigError, apply_overrides
 
 router = APIRouter(
     prefix="/api/live",
@@ -42,12 +43,22 @@ router = APIRouter(
     responses={404: error_response("This server has no live simulation")},
 )
 
+MAX_LIVE_CONTROLS = 4
+"""Most live controls in progress at once (play, pause, step, reset, params, restart); one more
+is a 429 with ``Retry-After`` at once. A control waits for the simulation thread in a pool
+thread: without the bound, a flood of them would hold every pool thread and starve the other
+routes that run there (a run's status, the listing)."""
+
 BUSY = {
     503: error_response(
         "The simulation thread did not take the control: it is compiling a kernel (answered "
         "after 0.5 s), or it did not take it within 10 s",
         headers=RETRY_AFTER,
-    )
+    ),
+    429: error_response(
+        f"{MAX_LIVE_CONTROLS} live controls are in progress (MAX_LIVE_CONTROLS)",
+        headers=RETRY_AFTER,
+    ),
 }
 
 MAX_STEPS_PER_REQUEST = 10_000
@@ -57,12 +68,41 @@ other controls are served)."""
 T = TypeVar("T")
 
 
-def _control(action: Callable[[], T]) -> T:
-    """Run a control of the live session; 503 when its simulation thread does not take it."""
-    try:
-        return action()
-    except TimeoutError as err:
-        raise HTTPException(503, str(err), headers={"Retry-After": "1"}) from None
+async def get_live_controls(request: Request) -> Slots:
+    """The app's slots of live controls, made on first use (dependencies run on the event
+    loop, one at a time: no two are made)."""
+    state = request.app.state
+    if getattr(state, "live_controls", None) is None:
+        state.live_controls = Slots(MAX_LIVE_CONTROLS)
+    return state.live_controls
+
+
+ControlsDep = Annotated[Slots, Depends(get_live_controls)]
+
+
+async def _control(controls: Slots, action: Callable[[], T]) -> T:
+    """Run ``action`` (a control of the live session) in the thread pool holding a slot of
+    ``controls``; 429 at once when all are taken, 503 when the simulation thread does not
+    take it."""
+    refusal = (
+        f"{MAX_LIVE_CONTROLS} live controls are in progress (MAX_LIVE_CONTROLS): retry once "
+        "one has answered"
+    )
+    with controls.take(refusal):
+        try:
+            return await run_in_threadpool(action)
+        except TimeoutError as err:
+            raise HTTPException(503, str(err), headers={"Retry-After": "1"}) from None
+
+
+def _then_status(live: LiveSession, control: Callable[[], object]) -> Callable[[], dict[str, Any]]:
+    """``control``, then the status it left (both in the thread that runs this)."""
+
+    def run() -> dict[str, Any]:
+        control()
+        return live_status(live)
+
+    return run
 
 
 @router.get("", response_model=LiveStatus)
@@ -125,34 +165,32 @@ def live_metrics(
 
 
 @router.post("/play", response_model=LiveStatus, responses=BUSY)
-def live_play(live: LiveDep) -> dict[str, Any]:
+async def live_play(live: LiveDep, controls: ControlsDep) -> dict[str, Any]:
     """Resume stepping."""
-    _control(live.play)
-    return live_status(live)
+    return await _control(controls, _then_status(live, live.play))
 
 
 @router.post("/pause", response_model=LiveStatus, responses=BUSY)
-def live_pause(live: LiveDep) -> dict[str, Any]:
+async def live_pause(live: LiveDep, controls: ControlsDep) -> dict[str, Any]:
     """Stop stepping (steps requested and not taken are dropped); the state is kept."""
-    _control(live.pause)
-    return live_status(live)
+    return await _control(controls, _then_status(live, live.pause))
 
 
 @router.post("/step", response_model=LiveStatus, responses=BUSY)
-def live_step(
-    live: LiveDep, n: Annotated[int, Query(ge=1, le=MAX_STEPS_PER_REQUEST)] = 1
+async def live_step(
+    live: LiveDep,
+    controls: ControlsDep,
+    n: Annotated[int, Query(ge=1, le=MAX_STEPS_PER_REQUEST)] = 1,
 ) -> dict[str, Any]:
     """Advance ``n`` steps (meant for a paused simulation): they run in batches after the
     answer; ``step`` in ``GET /api/live`` counts them."""
-    _control(lambda: live.step(n))
-    return live_status(live)
+    return await _control(controls, _then_status(live, lambda: live.step(n)))
 
 
 @router.post("/reset", response_model=LiveStatus, responses=BUSY)
-def live_reset(live: LiveDep) -> dict[str, Any]:
+async def live_reset(live: LiveDep, controls: ControlsDep) -> dict[str, Any]:
     """Start over from t = 0 with the current configuration."""
-    _control(live.reset)
-    return live_status(live)
+    return await _control(controls, _then_status(live, live.reset))
 
 
 @router.patch(
@@ -166,11 +204,17 @@ def live_reset(live: LiveDep) -> dict[str, Any]:
         },
     },
 )
-def live_params(body: LiveParamsUpdate, live: LiveDep) -> dict[str, Any]:
+async def live_params(
+    body: LiveParamsUpdate, live: LiveDep, controls: ControlsDep
+) -> dict[str, Any]:
     """Change live parameters (``swarm.v_ref``, ``swarm.d_ref``...) between two steps."""
-    try:
+
+    def change() -> Config:
         validate_strict(apply_overrides(live.config.model_dump(mode="python"), body.changes))
-        config = _control(lambda: live.set_params(body.changes))
+        return live.set_params(body.changes)
+
+    try:
+        config = await _control(controls, change)
     except ConfigError as err:
         raise config_error(
             err, overrides=body.changes, loc=("body", "changes"), overrides_loc=("body", "changes")
@@ -190,18 +234,25 @@ def live_params(body: LiveParamsUpdate, live: LiveDep) -> dict[str, Any]:
         },
     },
 )
-def live_restart(body: LiveRestart, live: LiveDep, settings: SettingsDep) -> dict[str, Any]:
+async def live_restart(
+    body: LiveRestart, live: LiveDep, settings: SettingsDep, controls: ControlsDep
+) -> dict[str, Any]:
     """Restart from t = 0 with changes to any field (agents, map, seed...).
 
     422 naming the reason when the changes are invalid, past the server's limits or the swarm
     cannot be built (agents that cannot be placed): the running simulation is then untouched.
     """
-    try:
+
+    def restart() -> Config:
         config = validate_strict(
             apply_overrides(live.config.model_dump(mode="python"), body.overrides)
         )
         check_limits(config, settings)
-        _control(lambda: live.reset(config))
+        live.reset(config)  # builds the new swarm in this (pool) thread first
+        return config
+
+    try:
+        config = await _control(controls, restart)
     except ConfigError as err:
         raise config_error(err, overrides=body.overrides, loc=("body", "overrides")) from None
     return {"config": config.model_dump(mode="json")}
