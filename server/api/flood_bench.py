@@ -11,8 +11,8 @@ processes, and measures:
 - ``GET /api/runs/{id}`` while ``--posts`` ``POST /api/runs`` arrive ``--concurrency`` at a
   time, and the latency of those POSTs;
 - with a live session, ``GET /api/runs/{id}`` while ``--live-posts`` ``POST
-  /api/live/step?n=10000`` arrive ``--live-concurrency`` at a time, and the latency of the
-  ones the server took (200).
+  /api/live/step?n=10000`` arrive ``--live-concurrency`` at a time and until the session has
+  taken the steps of the ones the server accepted (200), and the latency of those.
 
 The GETs are timed one at a time in a process of their own, so that the flood's clients never
 hold the reader's interpreter. It prints one row per scenario: requests, median and 99th
@@ -58,8 +58,11 @@ LONG_RUN = {
 SHORT_RUN = {"preset": "paper_vasarhelyi", "overrides": {"sim.end_time": 1, "swarm.nb_agents": 5}}
 """The body of the flood's POSTs (queued behind the long runs, so they never execute)."""
 
-LIVE_STEP = "/api/live/step?n=10000"
-"""The request of the live flood: the most steps one request may ask for."""
+LIVE_STEPS = 10_000
+"""Steps each request of the live flood asks for: the most one request may."""
+
+LIVE_STEP = f"/api/live/step?n={LIVE_STEPS}"
+"""The request of the live flood."""
 
 LIVE_PRESET = "classroom"
 """The live preset of ``--target serve`` (``swarmlab serve``'s default)."""
@@ -469,18 +472,35 @@ def runs_flood(url: str, args: argparse.Namespace) -> Callable[[float], Flood]:
 
 def live_flood(url: str, args: argparse.Namespace) -> Callable[[float], Flood]:
     """The flood of ``POST /api/live/step?n=10000``: ``--live-posts``, ``--live-concurrency``
-    in flight."""
-    return lambda deadline: asyncio.run(
-        _flood(
-            url,
-            LIVE_STEP,
-            None,
-            count=args.live_posts,
-            concurrency=args.live_concurrency,
-            deadline=deadline,
-            ok=200,
-        )
-    )
+    in flight; it lasts until the live session has taken the steps the server accepted (or
+    the deadline), since those run after the answers."""
+
+    def flood(deadline: float) -> Flood:
+        with httpx.Client(base_url=url, timeout=REQUEST_TIMEOUT) as client:
+            first = live_step(client)
+            answers = asyncio.run(
+                _flood(
+                    url,
+                    LIVE_STEP,
+                    None,
+                    count=args.live_posts,
+                    concurrency=args.live_concurrency,
+                    deadline=deadline,
+                    ok=200,
+                )
+            )
+            target = first + LIVE_STEPS * len(answers.row.latencies)
+            wait_until(lambda: live_step(client) >= target, deadline - time.monotonic(), 0.25)
+        return answers
+
+    return flood
+
+
+def live_step(client: httpx.Client) -> int:
+    """The live session's step count now."""
+    response = client.get("/api/live")
+    response.raise_for_status()
+    return int(response.json()["step"])
 
 
 def floods_of(args: argparse.Namespace) -> list[tuple[str, str, Callable[..., Any]]]:
