@@ -195,10 +195,13 @@ def _require_results(run: dict[str, Any]) -> None:
 
 @router.get("/{run_id}", response_model=RunPublic, responses=NO_RUN)
 @published
-def get_run(
+async def get_run(
     run_id: str, request: Request, store: StoreDep, manager: ManagerDep, settings: SettingsDep
 ) -> dict[str, Any]:
     """Status, progress, resolved config and seed, version, timings and metric summaries."""
+    # On the event loop: one row by its key (about 0.1 ms; WAL, so never behind a writer).
+    # In the thread pool it took two hand-offs between threads (the endpoint, then its
+    # answer's validation), each a wake-up that waits for a core on a busy machine.
     run = _public(request, _get(store, run_id), manager)
     sim_seconds, wall = run["sim_seconds"], run["wall_seconds"]
     run["real_time_factor"] = wall / sim_seconds if sim_seconds and wall is not None else None
