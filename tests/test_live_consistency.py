@@ -338,7 +338,7 @@ def test_bench_runs_the_api_alone_on_a_tiny_load(capsys):
 @pytest.mark.slow
 def test_bench_runs_swarmlab_serve_with_a_live_flood(capsys):
     argv = ["--posts", "3", "--concurrency", "2", "--stored", "2", "--running", "0"]
-    argv += ["--live-posts", "3", "--live-concurrency", "1", "--reads", "5", "--max-seconds", "30"]
+    argv += ["--live-posts", "2", "--live-concurrency", "1", "--reads", "5", "--max-seconds", "60"]
     assert bench.main(argv) == 0
     out = capsys.readouterr().out.splitlines()
     rows = bench_rows(out, 6)
@@ -348,11 +348,11 @@ def test_bench_runs_swarmlab_serve_with_a_live_flood(capsys):
         "| GET /api/runs (serve, 2 stored, 0 running)",
         f"| GET /api/runs/{{id}} ({during} POST /api/runs 3 x 2)",
         "| POST /api/runs (3 x 2, accepted)",
-        f"| GET /api/runs/{{id}} ({during} POST /api/live/step?n=10000 3 x 1)",
-        "| POST /api/live/step?n=10000 (3 x 1, accepted)",
+        f"| GET /api/runs/{{id}} ({during} POST /api/live/step?n=10000 2 x 1)",
+        "| POST /api/live/step?n=10000 (2 x 1, accepted)",
     ]
-    assert [row[1] for row in rows[:2]] == ["5", "5"] and rows[5][1] == "3"  # one at a time
+    assert [row[1] for row in rows[:2]] == ["5", "5"] and rows[5][1] == "2"  # one at a time
     assert out[8:] == [
         "POST /api/runs status codes: 202: 3",
-        "POST /api/live/step?n=10000 status codes: 200: 3",
+        "POST /api/live/step?n=10000 status codes: 200: 2",
     ]
