@@ -1,20 +1,25 @@
 """The live session stays true and its reads never wait: reads and saves while the simulation
-thread is busy, step requests in batches, refused restarts, config and status right after a
-change, pacing after a reset (injected clock); and the API benchmark's command line."""
+thread is busy, the bound on the controls in progress, step requests in batches, refused
+restarts, config and status right after a change, pacing after a reset (injected clock); and
+the API benchmark's command line."""
 
 from __future__ import annotations
 
 import math
 import threading
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pytest
+from fastapi import HTTPException
 from fastapi.testclient import TestClient
 
 import server.live
 from server.api import create_app
 from server.api import flood_bench as bench
+from server.api.limits import Slots
+from server.api.routes import live as live_routes
 from server.live import LiveSession
 from server.settings import Settings
 from sim.config import Config, ConfigError, load_config
@@ -153,6 +158,51 @@ def test_published_samples_are_read_only_views_that_stay_true(paused):
     assert len(paused.record().time) == 13
 
 
+def test_live_controls_past_the_bound_are_429_at_once(gate, paused, tmp_path, monkeypatch):
+    monkeypatch.setattr(server.live, "COMMAND_TIMEOUT", 60.0)  # the held ones wait it out
+    with api(tmp_path, paused) as client:
+        gate.close()
+        assert client.post("/api/live/step", params={"n": 10_000}).status_code == 200
+        assert gate.holding.wait(30.0)  # the simulation thread is held inside a step
+        controls = client.app.state.live_controls
+        held: list[int] = []
+        waiting = [
+            threading.Thread(target=lambda: held.append(client.post("/api/live/pause").status_code))
+            for _ in range(live_routes.MAX_LIVE_CONTROLS)
+        ]
+        for thread in waiting:
+            thread.start()
+        try:
+            assert wait_for(lambda: controls.busy == live_routes.MAX_LIVE_CONTROLS)
+            refused = client.post("/api/live/play")
+            assert refused.status_code == 429 and int(refused.headers["Retry-After"]) >= 1
+            assert "MAX_LIVE_CONTROLS" in refused.json()["detail"]
+            assert client.patch("/api/live/params", json={"changes": {}}).status_code == 429
+            assert client.get("/api/live").status_code == 200  # reads are not controls
+            assert client.get("/api/runs").status_code == 200
+        finally:
+            gate.open()
+            for thread in waiting:
+                thread.join(30.0)
+        assert held == [200] * live_routes.MAX_LIVE_CONTROLS
+        assert controls.busy == 0
+        assert client.post("/api/live/play").json()["playing"] is True  # the slots are free
+
+
+def test_slots_refuse_one_more_holder_and_free_on_errors():
+    slots = Slots(1)
+    with slots.take("busy"):
+        with pytest.raises(HTTPException) as refused, slots.take("one too many"):
+            pass
+        assert refused.value.status_code == 429 and refused.value.detail == "one too many"
+        assert refused.value.headers == {"Retry-After": "1"}
+    with pytest.raises(RuntimeError), slots.take("busy"):
+        raise RuntimeError("the holder failed")
+    assert slots.busy == 0
+    with slots.take("busy"):
+        assert slots.busy == 1
+
+
 # ------------------------------------------------------------------ restarts
 
 
@@ -252,21 +302,57 @@ def test_bench_table_format():
 def test_bench_arguments_are_checked():
     args = bench.parse_args(["--posts", "5", "--concurrency", "2", "--stored", "3"])
     assert (args.posts, args.concurrency, args.stored, args.running) == (5, 2, 3, 2)
-    with pytest.raises(SystemExit):
-        bench.parse_args(["--concurrency", "0"])
+    assert (args.target, args.live_posts, args.live_concurrency) == ("serve", 200, 200)
+    assert bench.parse_args(["--target", "api"]).live_posts == 0  # no live session there
+    for wrong in (["--concurrency", "0"], ["--live-concurrency", "0"], ["--live-posts", "-1"]):
+        with pytest.raises(SystemExit):
+            bench.parse_args(wrong)
 
 
-def test_bench_runs_on_a_tiny_load(capsys):
-    argv = ["--posts", "5", "--concurrency", "2", "--stored", "3", "--running", "1"]
-    assert bench.main([*argv, "--reads", "5", "--max-seconds", "30"]) == 0
-    out = capsys.readouterr().out.splitlines()
+def test_bench_flood_codes_format():
+    codes = {"POST /api/runs": Counter({"202": 3, "429": 1})}
+    assert bench.format_codes(codes) == ["POST /api/runs status codes: 202: 3, 429: 1"]
+
+
+def bench_rows(out: list[str], count: int) -> list[list[str]]:
+    """The first ``count`` rows of the printed table, split into cells."""
     assert out[0] == "| scenario | requests | p50 ms | p99 ms |"
-    rows = [line.split(" | ") for line in out[2:6]]
+    return [line.split(" | ") for line in out[2 : 2 + count]]
+
+
+def test_bench_runs_the_api_alone_on_a_tiny_load(capsys):
+    argv = ["--target", "api", "--posts", "5", "--concurrency", "2", "--stored", "3"]
+    assert bench.main([*argv, "--running", "1", "--reads", "5", "--max-seconds", "30"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = bench_rows(out, 4)
     assert [row[0] for row in rows] == [
-        "| GET /api/runs/{id} (3 stored, 1 running)",
-        "| GET /api/runs (3 stored, 1 running)",
-        "| GET /api/runs/{id} (3 stored, 1 running, during 5 POSTs x 2)",
-        "| POST /api/runs (5 POSTs x 2, accepted)",
+        "| GET /api/runs/{id} (api, 3 stored, 1 running)",
+        "| GET /api/runs (api, 3 stored, 1 running)",
+        "| GET /api/runs/{id} (api, 3 stored, 1 running, during POST /api/runs 5 x 2)",
+        "| POST /api/runs (5 x 2, accepted)",
     ]
     assert [row[1] for row in rows[:2]] == ["5", "5"] and rows[3][1] == "5"
-    assert out[6] == "flood status codes: 202: 5"
+    assert out[6:] == ["POST /api/runs status codes: 202: 5"]
+
+
+@pytest.mark.slow
+def test_bench_runs_swarmlab_serve_with_a_live_flood(capsys):
+    argv = ["--posts", "3", "--concurrency", "2", "--stored", "2", "--running", "0"]
+    argv += ["--live-posts", "2", "--live-concurrency", "1", "--reads", "5", "--max-seconds", "60"]
+    assert bench.main(argv) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = bench_rows(out, 6)
+    during = "serve, 2 stored, 0 running, during"
+    assert [row[0] for row in rows] == [
+        "| GET /api/runs/{id} (serve, 2 stored, 0 running)",
+        "| GET /api/runs (serve, 2 stored, 0 running)",
+        f"| GET /api/runs/{{id}} ({during} POST /api/runs 3 x 2)",
+        "| POST /api/runs (3 x 2, accepted)",
+        f"| GET /api/runs/{{id}} ({during} POST /api/live/step?n=10000 2 x 1)",
+        "| POST /api/live/step?n=10000 (2 x 1, accepted)",
+    ]
+    assert [row[1] for row in rows[:2]] == ["5", "5"] and rows[5][1] == "2"  # one at a time
+    assert out[8:] == [
+        "POST /api/runs status codes: 202: 3",
+        "POST /api/live/step?n=10000 status codes: 200: 2",
+    ]
