@@ -70,7 +70,7 @@ def prepare(preset: str, out: Callable[[str], None] = print) -> float:
     :data:`FLIGHT` s, so that its kernels are compiled, or loaded from the cache, before a live
     session opens on it; ``out`` gets a line before and one after. Returns the wall time [s]."""
     out(f"Preparing the engine for {preset} (a first start on this machine compiles its")
-    out("  kernels: about a minute on 2 cores; later starts load them from the cache)...")
+    out("  kernels: tens of seconds on 2 cores; later starts load them from the cache)...")
     start, compiled = time.perf_counter(), WATCH.finished
     short = load_config(preset, {"sim.end_time": FLIGHT})
     for swarm in filter(None, (short, short.second_swarm())):
