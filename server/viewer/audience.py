@@ -90,7 +90,8 @@ class AudiencePanels:
         )
         self._rates = rates
         self._on_own_swarm = on_own_swarm
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # guards the views
+        self._writing = threading.RLock()  # one thread at a time writes this panel's GUI
         self._views: dict[int, AudienceView] = {}
         self._sandboxes = False
         self._plot_pace = Pace(rates.plot_period)
@@ -138,9 +139,10 @@ class AudiencePanels:
 
     def allow_sandboxes(self, allowed: bool) -> None:
         """Show or hide the button "My own swarm" in every browser."""
-        self._sandboxes = allowed
-        for view in self.views():
-            view.own_swarm.visible = allowed
+        with self._writing:
+            self._sandboxes = allowed
+            for view in self.views():
+                view.own_swarm.visible = allowed
 
     def _status_text(self) -> str:
         return f"{WATCHING}\n\n{self._status}" if self._status else WATCHING
@@ -155,17 +157,19 @@ class AudiencePanels:
     ) -> None:
         """Show the presenter's status text and the lesson of ``config`` (when they changed)
         and, at most every ``rates.plot_period`` [s of wall time ``now``], the series so far,
-        thinned."""
-        if status != self._status:
-            self._status = status
-            self.status.content = self._status_text()
-        lesson = lesson_text(config)
-        if lesson != self.lesson.content:
-            self.lesson.content = lesson
-            self._show_lesson(bool(lesson))
-        if self._plot_pace.due(now):
-            keep = thin_indices(len(t), self._rates.plot_points)
-            self.plots.update(t[keep], {name: v[keep] for name, v in series.items()}, config)
+        thinned. (The frame loop calls it while the browsers' callbacks may call
+        :meth:`show_class`: their writes to viser's message buffers take turns.)"""
+        with self._writing:
+            if status != self._status:
+                self._status = status
+                self.status.content = self._status_text()
+            lesson = lesson_text(config)
+            if lesson != self.lesson.content:
+                self.lesson.content = lesson
+                self._show_lesson(bool(lesson))
+            if self._plot_pace.due(now):
+                keep = thin_indices(len(t), self._rates.plot_points)
+                self.plots.update(t[keep], {name: v[keep] for name, v in series.items()}, config)
 
     def _show_lesson(self, shown: bool) -> None:
         """Show the lesson's folder (it has a text) to every browser not in its own swarm."""
@@ -180,8 +184,9 @@ class AudiencePanels:
         view = self.view(client_id)
         if view is None:
             return
-        view.shown = shown
-        for part in self.class_parts:
-            show_to_one(view.client, part, shown and part.visible)
-        view.client.gui.set_panel_label(WATCHING_LABEL if shown else OWN_LABEL)
-        view.own_swarm.visible = self._sandboxes and shown
+        with self._writing:
+            view.shown = shown
+            for part in self.class_parts:
+                show_to_one(view.client, part, shown and part.visible)
+            view.client.gui.set_panel_label(WATCHING_LABEL if shown else OWN_LABEL)
+            view.own_swarm.visible = self._sandboxes and shown
