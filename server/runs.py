@@ -385,11 +385,6 @@ class RunManager:
         """Fraction done of a running run (None if it is not running here)."""
         return self._progress.get(run_id)
 
-    def is_active(self, run_id: str) -> bool:
-        """Whether the run is queued or running in this manager."""
-        with self._cond:
-            return run_id in self._queue or any(s.run_id == run_id for s in self._slots)
-
     def retry_after(self) -> int:
         """Seconds until a queue slot is likely to free up (1 to 3600)."""
         mean = sum(self._durations) / len(self._durations) if self._durations else 5.0

@@ -75,7 +75,6 @@ TOTALS = (
     "min_agent_distance",
     "min_obstacle_distance",
 )
-ORDER_PARAMETERS = ("phi_vel", "phi_corr", "phi_coll", "phi_wall", "phi_disc", "phi_cluster")
 
 
 def order_parameters(
@@ -403,6 +402,3 @@ def with_reference(
     return [o.with_reference(base_runs) if isinstance(o, Weighted) else o for o in objectives]
 
 
-def mean_over_seeds(objective: Objective, results: list[Mapping[str, Any]]) -> float:
-    """The objective averaged over one candidate's runs (NaN if any run's value is)."""
-    return float(np.mean([objective.value(result) for result in results]))

@@ -28,8 +28,6 @@ from sim.mission import is_mission_preset
 MAX_RUNS = 100_000
 """Most runs one study may ask for (configurations x seeds, or trials x seeds)."""
 
-SAMPLERS = ("cmaes", "tpe", "nsga2", "random")
-
 
 class SpecError(ConfigError):
     """A study file problem; each line starts with the dotted field (``trials: ...``)."""

@@ -1216,6 +1216,3 @@ class SwarmScene:
             sights=sights_of(pos, frame.groups),
         )
 
-    def release_camera(self, client_id: int | None = None) -> None:
-        """Give one browser's camera (or every browser's) back to the follow."""
-        self.camera.release(client_id)
