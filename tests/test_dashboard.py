@@ -93,10 +93,13 @@ def test_bad_override_shows_the_field_and_compare_two_runs(dashboard_url, page):
     page.wait_for_selector("#runs tbody tr:nth-child(2)")
     names = page.inner_text("#runs tbody")  # runs of one preset differ by their changes
     assert "swarm.nb_agents=4" in names and "swarm.nb_agents=5" in names
-    page.uncheck("#show-keys")
-    page.wait_for_selector("#runs tbody tr:nth-child(2)")
-    names = page.inner_text("#runs tbody")  # in words
-    assert "Number of drones 4" in names and "Duration 1 s" in names
+    page.uncheck("#show-keys")  # the table is drawn again, in words (its rows stay meanwhile)
+    page.wait_for_function(
+        "document.querySelector('#runs tbody').innerText.includes('Number of drones 4')"
+    )
+    names = page.inner_text("#runs tbody")
+    assert "Number of drones 5" in names and "Duration 1 s" in names
+    assert "swarm.nb_agents" not in names
     page.locator("#runs tbody input[type=checkbox]").nth(0).check()
     page.locator("#runs tbody input[type=checkbox]").nth(1).check()
     page.click("text=Compare selected")
@@ -232,8 +235,7 @@ def test_no_page_shows_a_config_key_unless_asked(stored, page):
     page.goto(url + "/#/")
     page.check("#show-keys")
     page.wait_for_selector("textarea[name=extra]")
-    page.wait_for_selector("#runs tbody tr:nth-child(3)")
-    assert "sim.end_time=1" in page.inner_text("#runs")
+    page.wait_for_function("document.querySelector('#runs').innerText.includes('sim.end_time=1')")
     page.goto(url + "/#/studies")
     page.wait_for_selector("#study-launch textarea")
     page.goto(f"{url}/#/studies/{study}")
