@@ -5,6 +5,8 @@ from __future__ import annotations
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -58,6 +60,24 @@ def wait_for(predicate: Any, timeout: float = 15.0, poll: float = 0.02) -> bool:
             return True
         time.sleep(poll)
     return False
+
+
+@contextmanager
+def running_viewer(config: Config, policy: Any = None) -> Iterator[Any]:
+    """A viewer on free ports over a live session of ``config`` at real time (``policy``: who
+    may do what; default: open on loopback), both stopped afterwards."""
+    from server.live import LiveSession
+    from server.viewer import Viewer
+
+    session = LiveSession(config, speed=1.0)
+    session.start()
+    viewer = Viewer(session, port=0, policy=policy)
+    viewer.start()
+    try:
+        yield viewer
+    finally:
+        viewer.stop()
+        session.stop()
 
 
 def play_for(live: Any, move_clock: Any, seconds: float, *, step: float = 0.1) -> None:

@@ -20,7 +20,7 @@ from server.access import AccessPolicy
 from server.live import LiveSession
 from server.viewer import Viewer, gate
 from sim.config import load_config
-from tests.helpers import CHROMIUM, http_get, launch_chromium, wait_for
+from tests.helpers import CHROMIUM, http_get, launch_chromium, running_viewer, wait_for
 
 TOKEN = "presenter-secret"
 CODE = "ABC234"
@@ -31,13 +31,8 @@ PROTOCOL = "viser-v1.1.1"
 def guarded():
     """A viewer with a token in force and an audience admitted by join code."""
     config = load_config(None, {"swarm.nb_agents": 12, "map.enabled": False, "sim.end_time": 600})
-    session = LiveSession(config, speed=1.0)
-    session.start()
-    viewer = Viewer(session, port=0, policy=AccessPolicy(TOKEN, "code", CODE))
-    viewer.start()
-    yield viewer
-    viewer.stop()
-    session.stop()
+    with running_viewer(config, AccessPolicy(TOKEN, "code", CODE)) as viewer:
+        yield viewer
 
 
 def test_the_page_needs_a_credential_and_trades_a_url_token_for_a_cookie(guarded):

@@ -9,11 +9,9 @@ import zstandard
 from websockets.asyncio.client import connect
 
 from server.access import AccessPolicy
-from server.live import LiveSession
-from server.viewer import Viewer
 from server.viewer.audience import WATCHING, WHAT_TO_WATCH, lesson_text
 from sim.config import load_config
-from tests.helpers import wait_for
+from tests.helpers import running_viewer, wait_for
 
 TOKEN = "presenter-secret"
 CODE = "ABC234"
@@ -24,13 +22,8 @@ PROTOCOL = "viser-v1.1.1"
 def lesson():
     """A viewer running the repulsion lesson, its audience admitted by join code."""
     config = load_config("lesson_repulsion", {"swarm.nb_agents": 8})
-    session = LiveSession(config, speed=1.0)
-    session.start()
-    viewer = Viewer(session, port=0, policy=AccessPolicy(TOKEN, "code", CODE))
-    viewer.start()
-    yield viewer
-    viewer.stop()
-    session.stop()
+    with running_viewer(config, AccessPolicy(TOKEN, "code", CODE)) as viewer:
+        yield viewer
 
 
 def test_every_lesson_says_what_to_watch():

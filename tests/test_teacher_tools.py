@@ -13,11 +13,9 @@ import viser
 from PIL import Image
 
 from server.access import AccessPolicy
-from server.live import LiveSession
-from server.viewer import Viewer
 from server.viewer.classroom import PIXELS_PER_MODULE, QUIET_ZONE, ClassroomPanel, join_code
 from sim.config import load_config
-from tests.helpers import CHROMIUM, launch_chromium, open_viewer_page, wait_for
+from tests.helpers import CHROMIUM, launch_chromium, open_viewer_page, running_viewer, wait_for
 
 TOKEN = "presenter-secret"
 CODE = "ABC234"
@@ -71,13 +69,8 @@ def test_no_large_view_without_a_join_link(server):
 def guarded():
     """A viewer with a token in force and an audience admitted by join code."""
     config = load_config(None, {"swarm.nb_agents": 12, "map.enabled": False, "sim.end_time": 600})
-    session = LiveSession(config, speed=1.0)
-    session.start()
-    viewer = Viewer(session, port=0, policy=AccessPolicy(TOKEN, "code", CODE))
-    viewer.start()
-    yield viewer
-    viewer.stop()
-    session.stop()
+    with running_viewer(config, AccessPolicy(TOKEN, "code", CODE)) as viewer:
+        yield viewer
 
 
 @pytest.mark.browser
